@@ -1,0 +1,276 @@
+"""State-space realisations of a vibration isolation system: first-order form, real modal form,
+per-mode subsystems (eqs. (19)-(21), (34)-(36)) and fast frequency responses.
+
+A :class:`ModalForm` holds the real block-diagonal realisation of eq. (34): 2x2 blocks
+``[[Re, Im], [-Im, Re]]`` for complex poles, 1x1 blocks for real poles, sorted by the damped
+frequency ``Im(lambda)`` as in Table 1. Each 2x2 block is normalised so that its input
+vector is ``[b, 0]`` with ``b > 0`` and ``|b| = ||C_r||`` (the form of eq. (20)), which
+makes the per-mode Gramians comparable across modes.
+
+Frequency responses of a modal model are a vectorised sum of its modal terms (about 20x
+faster than ``control.frequency_response`` at 1e4 points on 84 states, see ``benchmarks/``).
+"""
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .modal import MechanicalSystem, check_finite
+
+__all__ = ["first_order_ss", "ModalForm", "frequency_response", "is_stable"]
+
+_OUTPUTS = ("force", "accel", "disp")
+
+
+def first_order_ss(system, output="force"):
+    """The exact first-order state-space model of eq. (1), states ``[x, x']``.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    output : {"force", "accel", "disp"}
+        ``"force"``: total transmitted force ``y_F = u - k q^T x - c q^T x'`` (eq. (8), D = 1);
+        ``"accel"``: ``y_a = v^T x''`` (eq. (10)); ``"disp"``: ``v^T x``.
+
+    Returns
+    -------
+    control.StateSpace
+        ``2n`` states, input ``u`` (actuator force), one output.
+    """
+    if not isinstance(system, MechanicalSystem):
+        raise ValueError(f"expected a MechanicalSystem, got {type(system).__name__}")
+    if output not in _OUTPUTS:
+        raise ValueError(f"output must be one of {_OUTPUTS}, got {output!r}")
+    n = system.n
+    MiK = sla.solve(system.M, system.K, assume_a="pos")
+    MiC = sla.solve(system.M, system.C, assume_a="pos")
+    Miq = sla.solve(system.M, system.q, assume_a="pos")
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-MiK, -MiC]])
+    B = np.concatenate([np.zeros(n), Miq])[:, None]
+    if output == "force":
+        C = np.concatenate([-system.k * system.q, -system.c * system.q])[None, :]
+        D = np.array([[1.0]])
+    elif output == "accel":
+        C = np.concatenate([-system.v @ MiK, -system.v @ MiC])[None, :]
+        D = np.array([[system.v @ Miq]])
+    else:
+        C = np.concatenate([system.v, np.zeros(n)])[None, :]
+        D = np.array([[0.0]])
+    return control.ss(A, B, C, D)
+
+
+def is_stable(sys, margin=0.0):
+    """True if every pole of ``sys`` has real part below ``-margin``."""
+    A = np.asarray(sys.A)
+    return A.shape[0] == 0 or bool(np.linalg.eigvals(A).real.max() < -margin)
+
+
+def _siso(sys, who):
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(f"{who} handles SISO systems only, got {sys.noutputs}x{sys.ninputs}")
+
+
+def frequency_response(sys, w):
+    """Complex frequency response ``G(i w)`` of a SISO state-space system at ``w`` (rad/s).
+
+    Diagonalises ``A`` once and sums the modal terms; falls back to a solve per
+    frequency when ``A`` is (nearly) defective.
+    """
+    _siso(sys, "frequency_response")
+    w = check_finite("w", np.asarray(w, dtype=float))
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    s = 1j * w
+    if A.shape[0] == 0:
+        return np.full(w.shape, D[0, 0], dtype=complex)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e10:
+        cv = (C @ V).ravel()
+        vb = np.linalg.solve(V, B).ravel()
+        return (cv * vb) @ (1.0 / (s[None, :] - lam[:, None])) + D[0, 0]
+    eye = np.eye(A.shape[0])
+    return np.array([(C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s]) + D[0, 0]
+
+
+@dataclass
+class _Block:
+    pole: complex      # upper-half-plane pole (Im >= 0)
+    idx: slice         # states of the block in the modal realisation
+
+
+class ModalForm:
+    """Real modal realisation (eq. (34)) of a SISO state-space system.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        SISO, with a diagonalisable ``A`` (distinct poles, no rigid-body Jordan blocks).
+    cond_max : float
+        Largest accepted condition number of the eigenvector matrix.
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        The block-diagonal realisation, same D.
+    T : ndarray
+        Similarity transform, ``x_original = T z``.
+    poles : ndarray
+        One pole per mode, ``Im >= 0``, sorted by ``Im`` (real poles first, by magnitude).
+    f_hz, f_damped_hz, zeta : ndarray
+        Undamped natural frequency ``|lambda|/2pi``, damped frequency ``Im(lambda)/2pi``,
+        damping ratio ``-Re(lambda)/|lambda|`` (1 for real poles), as in Table 1 / eq. (48).
+    """
+
+    def __init__(self, sys, cond_max=1e10):
+        if not isinstance(sys, control.StateSpace):
+            raise ValueError(f"expected a control.StateSpace, got {type(sys).__name__}")
+        _siso(sys, "ModalForm")
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+        lam, V = np.linalg.eig(A)
+        cond = np.linalg.cond(V)
+        if not np.isfinite(cond) or cond > cond_max:
+            raise ValueError(f"A is (nearly) defective: eigenvector condition number {cond:.3g} "
+                             f"> {cond_max:.3g} (repeated poles, e.g. rigid-body modes?)")
+        scale = max(np.abs(lam).max(), 1.0)
+        tol = 1e-9 * scale
+        upper = [i for i in range(lam.size) if lam[i].imag > tol]
+        real = [i for i in range(lam.size) if abs(lam[i].imag) <= tol]
+        if 2 * len(upper) + len(real) != lam.size:
+            raise ValueError("eigenvalues of A do not come in conjugate pairs")
+        order = sorted(upper + real, key=lambda i: (max(lam[i].imag, 0.0) if i in upper else 0.0,
+                                                    abs(lam[i])))
+        cols, blocks, pos = [], [], 0
+        for i in order:
+            if i in upper:
+                v = V[:, i]
+                # rotate and scale so that the block's input vector is [b, 0], b = ||C_r||
+                b_c = np.linalg.solve(V, B).ravel()[i]  # complex modal input of the eigenvector
+                v = v * b_c / abs(b_c) if abs(b_c) > 0 else v
+                Tr = np.column_stack([v.real, v.imag])
+                cols.append(Tr)
+                blocks.append(_Block(complex(lam[i].real, lam[i].imag), slice(pos, pos + 2)))
+                pos += 2
+            else:
+                cols.append(V[:, i].real[:, None])
+                blocks.append(_Block(complex(lam[i].real, 0.0), slice(pos, pos + 1)))
+                pos += 1
+        T = np.hstack(cols)
+        Am = np.linalg.solve(T, A @ T)
+        Bm = np.linalg.solve(T, B)
+        Cm = C @ T
+        # normalise each block: input [b, 0] (already rotated), |b| = ||C_r||
+        S = np.ones(pos)
+        for blk in blocks:
+            bn = np.linalg.norm(Bm[blk.idx])
+            cn = np.linalg.norm(Cm[:, blk.idx])
+            if bn > 0 and cn > 0:
+                S[blk.idx] = np.sqrt(bn / cn)
+        T = T * S
+        Am = np.linalg.solve(T, A @ T)
+        Bm = np.linalg.solve(T, B)
+        Cm = C @ T
+        # exact block structure (remove round-off outside the blocks)
+        Ab = np.zeros_like(Am)
+        for blk in blocks:
+            p = blk.pole
+            if blk.idx.stop - blk.idx.start == 2:
+                Ab[blk.idx, blk.idx] = [[p.real, p.imag], [-p.imag, p.real]]
+                Bm[blk.idx.start + 1] = 0.0
+            else:
+                Ab[blk.idx, blk.idx] = p.real
+        self.T = T
+        self._blocks = blocks
+        self.sys = control.ss(Ab, Bm, Cm, D)
+        self.D = float(D[0, 0])
+        self.poles = np.array([b.pole for b in blocks])
+
+    @property
+    def n_modes(self):
+        """Number of modes (2x2 blocks plus real poles)."""
+        return len(self._blocks)
+
+    @property
+    def f_hz(self):
+        return np.abs(self.poles) / (2 * np.pi)
+
+    @property
+    def f_damped_hz(self):
+        return self.poles.imag / (2 * np.pi)
+
+    @property
+    def zeta(self):
+        return -self.poles.real / np.abs(self.poles)
+
+    def states(self, r):
+        """State indices (a slice) of mode ``r`` (zero-based)."""
+        self._check_modes([r])
+        return self._blocks[r].idx
+
+    def _check_modes(self, modes):
+        modes = np.atleast_1d(np.asarray(modes, dtype=int))
+        if modes.size and (modes.min() < 0 or modes.max() >= self.n_modes):
+            raise ValueError(f"mode indices {modes.tolist()} out of range 0..{self.n_modes - 1}")
+        return modes
+
+    def mode(self, r):
+        """The modal term ``h_r^ss(s) = C_r (sI - Lambda_r)^-1 B_r`` of eq. (35) as a StateSpace."""
+        idx = self.states(r)
+        A, B, C = (np.asarray(m) for m in (self.sys.A, self.sys.B, self.sys.C))
+        return control.ss(A[idx, idx], B[idx], C[:, idx], 0.0)
+
+    def truncate(self, keep, with_d=True):
+        """Modal truncation: the sum of the modes in ``keep`` (plus D if ``with_d``), a StateSpace."""
+        keep = self._check_modes(keep)
+        idx = np.concatenate([np.arange(self._blocks[r].idx.start, self._blocks[r].idx.stop)
+                              for r in keep]) if keep.size else np.zeros(0, dtype=int)
+        A, B, C = (np.asarray(m) for m in (self.sys.A, self.sys.B, self.sys.C))
+        return control.ss(A[np.ix_(idx, idx)], B[idx], C[:, idx], self.D if with_d else 0.0)
+
+    def frf(self, w, modes=None, per_mode=False, with_d=True):
+        """Frequency response at ``w`` (rad/s) as a vectorised sum of modal terms.
+
+        Parameters
+        ----------
+        w : array_like
+            Frequencies in rad/s.
+        modes : sequence of int, optional
+            Modes to include (default all).
+        per_mode : bool
+            If True return the terms ``h_r^ss(i w)``, shape ``(len(modes), len(w))``
+            (without D); otherwise their sum plus D (if ``with_d``).
+        """
+        w = check_finite("w", np.asarray(w, dtype=float))
+        modes = np.arange(self.n_modes) if modes is None else self._check_modes(modes)
+        B = np.asarray(self.sys.B).ravel()
+        C = np.asarray(self.sys.C).ravel()
+        start = np.array([self._blocks[r].idx.start for r in modes], dtype=int)
+        two = np.array([self._blocks[r].idx.stop - self._blocks[r].idx.start == 2 for r in modes],
+                       dtype=bool)
+        p = self.poles[modes]
+        w2 = w * w
+        # 2x2 block on s = i w:  h = (alpha (s - sig) + beta) / ((s - sig)^2 + om^2), a = -sig.
+        # With dr = a^2 + om^2 - w^2 and den = dr^2 + 4 a^2 w^2:
+        #   Re h = (nr dr + 2 a alpha w^2) / den,  Im h = w (alpha dr - 2 a nr) / den,
+        # nr = alpha a + beta, so the sum over modes is a few mat-vecs (no cancellation
+        # near resonance: dr is formed directly).
+        i0 = start[two]
+        a, om = -p[two].real, p[two].imag
+        b1, b2, c1, c2 = B[i0], B[i0 + 1], C[i0], C[i0 + 1]
+        alpha, beta = c1 * b1 + c2 * b2, om * (c1 * b2 - c2 * b1)
+        nr = alpha * a + beta
+        dr = (a * a + om * om)[:, None] - w2[None, :]
+        inv = 1.0 / (dr * dr + np.outer(4 * a * a, w2))
+        drinv = dr * inv
+        # real pole p:  h = cb / (i w - p) = cb (-p - i w) / (p^2 + w^2)
+        pr, cb = p[~two].real, C[start[~two]] * B[start[~two]]
+        inv1 = 1.0 / (pr[:, None] ** 2 + w2[None, :])
+        if per_mode:
+            out = np.empty((modes.size, w.size), dtype=complex)
+            out[two] = (nr[:, None] * drinv + (2 * a * alpha)[:, None] * w2 * inv) \
+                + 1j * w * (alpha[:, None] * drinv - (2 * a * nr)[:, None] * inv)
+            out[~two] = (-cb * pr)[:, None] * inv1 - 1j * w * cb[:, None] * inv1
+            return out
+        real = nr @ drinv + w2 * ((2 * a * alpha) @ inv) + (-cb * pr) @ inv1
+        imag = w * (alpha @ drinv - (2 * a * nr) @ inv) - w * (cb @ inv1)
+        return real + 1j * imag + (self.D if with_d else 0.0)

@@ -1,0 +1,250 @@
+"""Model reduction and norms: Gramians, Hankel singular values, balanced and modal truncation,
+their error bounds (eqs. (22)-(25), (28)-(33), (38)) and the H-infinity norm (eq. (32)).
+
+Every reduced model is verified before it is returned: it must be stable and its true
+H-infinity error, computed with a proper norm algorithm, must respect the a-priori bound.
+"""
+
+from dataclasses import dataclass, field
+import warnings
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .realization import ModalForm, is_stable
+
+__all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
+           "balanced_truncation", "BalancedTruncation", "modal_truncation", "ModalTruncation",
+           "modal_sum_bound", "require_stable"]
+
+
+def require_stable(sys, what="system"):
+    """Raise ``ValueError`` if ``sys`` has a pole with non-negative real part."""
+    if not isinstance(sys, control.StateSpace):
+        raise ValueError(f"{what} must be a control.StateSpace, got {type(sys).__name__}")
+    A = np.asarray(sys.A, dtype=float)
+    if A.size and not np.all(np.isfinite(A)):
+        raise ValueError(f"{what} has NaN or inf in its A matrix")
+    if not is_stable(sys):
+        pmax = np.linalg.eigvals(A).real.max()
+        raise ValueError(f"{what} is not stable (largest pole real part {pmax:.4g}); "
+                         "the H-infinity norm and Gramians need a stable system")
+
+
+def hinf_norm(sys, tol=1e-10, return_freq=False):
+    """H-infinity norm, eq. (32), by slycot's ``ab13dd`` (Bruinsma-Steinbuch), tolerance ``tol``.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Stable system (an unstable one is refused: its L-inf norm is not an H-inf norm).
+    tol : float
+        Relative accuracy of the norm.
+    return_freq : bool
+        Also return the frequency (rad/s) of the peak.
+    """
+    require_stable(sys)
+    if sys.nstates == 0:
+        val, wpk = float(np.linalg.norm(np.asarray(sys.D), 2)), 0.0
+    else:
+        val, wpk = control.linfnorm(sys, tol=tol)
+        val, wpk = float(val), float(wpk)
+    return (val, wpk) if return_freq else val
+
+
+def gramians(sys):
+    """Controllability and observability Gramians ``(W_c, W_o)`` of a stable system.
+
+    Solves ``A W_c + W_c A^T + B B^T = 0`` and ``A^T W_o + W_o A + C^T C = 0``.
+    """
+    require_stable(sys)
+    A, B, C = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C))
+    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    Wo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
+    return 0.5 * (Wc + Wc.T), 0.5 * (Wo + Wo.T)
+
+
+def _sqrt_factor(W):
+    """A factor L with W = L L^T for a symmetric PSD W (eigen-based, robust to rank loss)."""
+    ev, U = np.linalg.eigh(W)
+    ev = np.clip(ev, 0.0, None)
+    return U * np.sqrt(ev)
+
+
+def hankel_singular_values(sys):
+    """Hankel singular values, descending: ``sqrt(eig(W_c W_o))`` computed as the singular values
+    of ``L_o^T L_c`` (real and non-negative by construction)."""
+    Wc, Wo = gramians(sys)
+    return np.linalg.svd(_sqrt_factor(Wo).T @ _sqrt_factor(Wc), compute_uv=False)
+
+
+def balanced_realization(sys, rtol=1e-12):
+    """Square-root balanced realisation of a stable, minimal system.
+
+    Returns
+    -------
+    sysb : control.StateSpace
+        Balanced realisation: both Gramians equal ``diag(hsv)``.
+    hsv : ndarray
+        Hankel singular values, descending.
+    T, Tinv : ndarray
+        ``x_balanced = Tinv x``, ``x = T x_balanced``.
+
+    Raises
+    ------
+    ValueError
+        If the system is unstable or not minimal (an HSV below ``rtol * hsv[0]``).
+    """
+    Wc, Wo = gramians(sys)
+    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Wo)
+    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    n = sys.nstates
+    hsv = hsv[:n]
+    if n and hsv[-1] <= rtol * hsv[0]:
+        nmin = int(np.sum(hsv > rtol * hsv[0]))
+        raise ValueError(f"system is not minimal: {n} states but only {nmin} Hankel singular "
+                         f"values above {rtol:g} x the largest; take a minimal realisation first")
+    si = 1.0 / np.sqrt(hsv)
+    T = Lc @ Vt[:n].T * si
+    Tinv = (U[:, :n] * si).T @ Lo.T
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    sysb = control.ss(Tinv @ A @ T, Tinv @ B, C @ T, D)
+    return sysb, hsv, T, Tinv
+
+
+@dataclass
+class BalancedTruncation:
+    """A verified balanced truncation.
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        The reduced model (balanced coordinates, same D).
+    hsv : ndarray
+        All Hankel singular values of the original system, descending.
+    kept, eliminated : ndarray
+        Zero-based indices of the kept and eliminated balanced states.
+    bound : float
+        The a-priori bound ``2 * sum(hsv[eliminated])`` of eq. (33).
+    error : float
+        The true ``||G - G_r||_inf``.
+    """
+
+    sys: control.StateSpace
+    hsv: np.ndarray
+    kept: np.ndarray
+    eliminated: np.ndarray
+    bound: float
+    error: float = field(default=np.nan)
+
+
+def _index_set(idx, n, what):
+    idx = np.atleast_1d(np.asarray(idx))
+    if idx.size and not np.issubdtype(idx.dtype, np.integer):
+        raise ValueError(f"{what} must be integer state indices, got {idx.tolist()}")
+    idx = idx.astype(int)
+    if idx.size and (idx.min() < 0 or idx.max() >= n):
+        raise ValueError(f"{what} {idx.tolist()} out of range 0..{n - 1}")
+    if np.unique(idx).size != idx.size:
+        raise ValueError(f"{what} {idx.tolist()} has repeated entries")
+    return np.sort(idx)
+
+
+def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10):
+    """Balanced truncation to ``order`` states, or eliminating a chosen set of balanced states.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Stable, minimal system.
+    order : int, optional
+        Keep the ``order`` states with the largest HSVs (the classical procedure).
+    eliminate : sequence of int, optional
+        Zero-based indices (in descending-HSV order) of the balanced states to eliminate,
+        e.g. ``[1, 2]`` for ``gamma_2, gamma_3`` of eq. (30). Give either ``order`` or
+        ``eliminate``.
+    tol : float
+        Tolerance of the H-infinity norm used to verify the result.
+
+    Returns
+    -------
+    BalancedTruncation
+        Verified: the reduced model is stable and ``error <= bound``.
+    """
+    n = sys.nstates
+    if (order is None) == (eliminate is None):
+        raise ValueError("give exactly one of order or eliminate")
+    if order is not None:
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+            raise ValueError(f"order must be an integer, got {order!r}")
+        if not 0 <= order <= n:
+            raise ValueError(f"order {order} out of range 0..{n} (the system has {n} states)")
+        eliminate = np.arange(order, n)
+    eliminated = _index_set(eliminate, n, "eliminate")
+    kept = np.setdiff1d(np.arange(n), eliminated)
+    sysb, hsv, _, _ = balanced_realization(sys)
+    A, B, C, D = (np.asarray(m) for m in (sysb.A, sysb.B, sysb.C, sysb.D))
+    red = control.ss(A[np.ix_(kept, kept)], B[kept], C[:, kept], D)
+    bound = 2.0 * float(hsv[eliminated].sum())
+    if not is_stable(red):
+        raise RuntimeError("balanced truncation returned an unstable model (equal HSVs split "
+                           "between kept and eliminated states?)")
+    err = hinf_norm(_difference(sys, red), tol=tol) if eliminated.size else 0.0
+    if err > bound * (1 + 1e-6) + 1e-12 * hsv[0]:
+        raise RuntimeError(f"balanced truncation error {err:.6g} exceeds its bound {bound:.6g}")
+    return BalancedTruncation(red, hsv, kept, eliminated, bound, err)
+
+
+def _difference(g1, g2):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        return control.ss(g1) - control.ss(g2)
+
+
+@dataclass
+class ModalTruncation:
+    """A verified modal truncation (eq. (31)).
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        The kept modes plus D.
+    kept, removed : ndarray
+        Zero-based mode indices of the :class:`ModalForm`.
+    error : float
+        ``||G - G_r||_inf = ||H_Sigma2||_inf``, eq. (31), computed on the removed modes.
+    bound : float
+        ``sum_r ||h_r^ss||_inf`` over the removed modes, eq. (38).
+    """
+
+    sys: control.StateSpace
+    kept: np.ndarray
+    removed: np.ndarray
+    error: float
+    bound: float
+
+
+def modal_sum_bound(mf, modes, tol=1e-10):
+    """``sum ||h_r^ss||_inf`` over ``modes`` of a :class:`ModalForm`, the bound of eq. (38)."""
+    return float(sum(hinf_norm(mf.mode(r), tol=tol) for r in np.atleast_1d(modes)))
+
+
+def modal_truncation(mf, keep, tol=1e-10):
+    """Keep the modes ``keep`` of the :class:`ModalForm` ``mf`` (and D); verify eq. (31).
+
+    Returns
+    -------
+    ModalTruncation
+    """
+    if not isinstance(mf, ModalForm):
+        raise ValueError(f"expected a ModalForm, got {type(mf).__name__}")
+    keep = mf._check_modes(keep)
+    removed = np.setdiff1d(np.arange(mf.n_modes), keep)
+    red = mf.truncate(keep)
+    rest = mf.truncate(removed, with_d=False)
+    err = hinf_norm(rest, tol=tol) if removed.size else 0.0
+    bound = modal_sum_bound(mf, removed, tol=tol) if removed.size else 0.0
+    if err > bound * (1 + 1e-8) + 1e-14:
+        raise RuntimeError(f"modal truncation error {err:.6g} exceeds the modal-sum bound {bound:.6g}")
+    return ModalTruncation(red, keep, removed, err, bound)
