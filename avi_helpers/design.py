@@ -35,7 +35,7 @@ import numpy as np
 import scipy.linalg as sla
 import slycot
 
-from .realization import frequency_response, is_stable
+from .realization import is_stable
 from .reduction import balanced_truncation, hinf_norm
 
 __all__ = [
@@ -43,7 +43,7 @@ __all__ = [
     "GeneralizedPlant", "generalized_plant", "check_assumptions",
     "lft", "SynthesisResult", "synthesize", "fixed_gamma_controller",
     "stable_unstable_split", "ReducedController", "reduce_controller",
-    "minimal_controller", "zeros", "cancellation_distances", "inverse_weight",
+    "minimal_controller", "zeros", "freqresp", "cancellation_distances", "inverse_weight",
     "pointwise_gamma_bound",
 ]
 
@@ -76,6 +76,25 @@ def _as_ss(sys, what):
         if m.size and not np.all(np.isfinite(m)):
             raise ValueError(f"{what} has NaN or inf in its {name} matrix")
     return sys
+
+
+def freqresp(sys, w_rad):
+    """Complex frequency response of a SISO system on ``w_rad`` (rad/s).
+
+    Evaluated by slycot ``tb05ad`` (Hessenberg form, one solve per frequency), which stays
+    accurate when ``A`` is nearly defective, as closed loops with pole/zero cancellations and
+    H-infinity controllers often are; a diagonalisation would lose digits there.
+    """
+    sys = _as_ss(sys, "system")
+    w = np.asarray(w_rad, dtype=float)
+    if not np.all(np.isfinite(w)):
+        raise ValueError("frequencies contain NaN or inf")
+    if sys.nstates == 0:
+        return np.full(w.shape, float(np.asarray(sys.D)[0, 0]), dtype=complex)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        h = sys.horner(1j * w.ravel())
+    return np.asarray(h)[0, 0].reshape(w.shape)
 
 
 def _positive(name, x):
@@ -157,7 +176,7 @@ def inverse_weight(w_rad, weights, eps=0.0):
     """``|(prod(weights) + eps)^-1|`` on ``w_rad`` (the curves of Fig. 11; ``eps`` as in the paper)."""
     h = np.ones(np.shape(w_rad), dtype=complex)
     for W in weights:
-        h = h * frequency_response(_as_ss(W, "weight"), w_rad)
+        h = h * freqresp(_as_ss(W, "weight"), w_rad)
     return 1.0 / np.abs(h + eps)
 
 
@@ -283,12 +302,12 @@ class GeneralizedPlant:
     def direct(self, F, w_rad):
         """``[W1 S V, -W2 S F V]`` on ``w_rad``, computed from the frequency responses of the
         blocks (no generalized plant). The minus sign is that of ``u = -F y``."""
-        g = frequency_response(self.G, w_rad)
-        f = frequency_response(_as_ss(F, "F"), w_rad)
+        g = freqresp(self.G, w_rad)
+        f = freqresp(_as_ss(F, "F"), w_rad)
         s = 1.0 / (1.0 + g * f)
-        v = frequency_response(self.V, w_rad)
-        return np.array([frequency_response(self.W1, w_rad) * s * v,
-                         -frequency_response(self.W2, w_rad) * s * f * v])
+        v = freqresp(self.V, w_rad)
+        return np.array([freqresp(self.W1, w_rad) * s * v,
+                         -freqresp(self.W2, w_rad) * s * f * v])
 
 
 def _negate(K):
@@ -314,7 +333,8 @@ def _modal_split(A, C, sel):
     k = int(want.sum())
     chosen = lam[want]
 
-    def pick(x):
+    def pick(re, im):        # scipy passes real and imaginary parts for the real Schur form
+        x = complex(re, im)
         return bool(np.min(np.abs(chosen - x)) <= 1e-6 * max(1.0, abs(x)))
 
     T_, Z, sdim = sla.schur(A, output="real", sort=pick)
@@ -388,8 +408,8 @@ def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states=True):
         Bw_g = T[:, :k] @ b
         wchk = np.abs(np.concatenate([np.linalg.eigvals(Av)])) * np.array([0.5, 1.0, 2.0])[:, None]
         wchk = wchk.ravel()
-        lhs = frequency_response(_ss(Ag, Bw_g, Cg, Dv), wchk)
-        rhs = frequency_response(V, wchk)
+        lhs = freqresp(_ss(Ag, Bw_g, Cg, Dv), wchk)
+        rhs = freqresp(V, wchk)
         if np.max(np.abs(lhs - rhs) / np.abs(rhs)) > 1e-6:
             raise RuntimeError("realising V on G's states failed its frequency-response check")
         Av_, Bv_, Cv_ = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
@@ -699,7 +719,7 @@ def pointwise_gamma_bound(G, W1, W2, V, w_rad):
     minimum over a complex number ``f``, ``|V W1 W2|^2 / (|W1 G|^2 + |W2|^2)``. The maximum
     over ``w_rad`` of its square root bounds gamma_opt from below.
     """
-    g, w1, w2, v = (frequency_response(_as_ss(x, n), w_rad)
+    g, w1, w2, v = (freqresp(_as_ss(x, n), w_rad)
                     for x, n in ((G, "G"), (W1, "W1"), (W2, "W2"),
                                  (V.sys if isinstance(V, VWeight) else V, "V")))
     return float(np.max(np.abs(v * w1 * w2) / np.sqrt(np.abs(w1 * g) ** 2 + np.abs(w2) ** 2)))
@@ -717,7 +737,7 @@ def stable_unstable_split(sys, margin=0.0):
     n = A.shape[0]
     if n == 0:
         return sys, _ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.0]])
-    T_, Z, k = sla.schur(A, output="real", sort=lambda x: x.real < -margin)
+    T_, Z, k = sla.schur(A, output="real", sort=lambda re, im: re < -margin)
     A11, A12, A22 = T_[:k, :k], T_[:k, k:], T_[k:, k:]
     X = sla.solve_sylvester(A11, -A22, -A12) if 0 < k < n else np.zeros((k, n - k))
     Tb = np.eye(n)
