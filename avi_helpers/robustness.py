@@ -1,0 +1,176 @@
+"""Closed-loop maps and robustness to the neglected flexibility, Sec. 4.2 of the paper.
+
+Conventions as in :mod:`avi_helpers.design`: ``u = -F y``, ``y = G u + w``, so that
+
+* ``S = (1 + G F)^-1`` (eq. (39)), ``T = G F S``, and ``S F`` is the map from the output
+  disturbance ``w`` to the computed plant input (up to the sign of ``u = -F y``);
+* the true plant is ``G0 = (1 + Delta + Delta_u) G`` (eq. (43)), so
+  ``Delta = G0 / G - 1`` when ``Delta_u = 0``. The paper prints
+  ``Delta = 1 - (1 + H_1D^ss)/G``, the opposite sign; magnitudes, which is all that (44)-(47)
+  use, are the same;
+* robust stability: ``||(Delta + Delta_u) T||_inf < 1`` (eq. (44)), sufficient pointwise
+  forms (45)-(46): ``|Delta| + |Delta_u| < 1/|T|``;
+* the relative output error of eq. (47): ``dz = (z0 - z)/z = S0/S - 1 = -S0 Delta G F``.
+
+The H-infinity norm of ``Delta T`` is computed exactly, without inverting ``G``:
+``Delta T = (G0 - G) F S``.
+"""
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from .design import _as_ss, _mats, _negate, _ss, freqresp, lft
+from .reduction import hinf_norm
+
+__all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_stable",
+           "sensitivities", "relative_error", "robust_stability", "performance_degradation",
+           "band_max_db"]
+
+
+def _feedback_plant(G):
+    """``[w, u] -> [y, u, y]`` for ``y = G u + w`` (closed with ``u = K y`` by :func:`lft`)."""
+    Ag, Bg, Cg, Dg = _mats(_as_ss(G, "G"))
+    n = Ag.shape[0]
+    B = np.hstack([np.zeros((n, 1)), Bg])
+    C = np.vstack([Cg, np.zeros((1, n)), Cg])
+    D = np.array([[1.0, Dg[0, 0]], [0.0, 1.0], [1.0, Dg[0, 0]]])
+    return _ss(Ag, B, C, D)
+
+
+@dataclass
+class ClosedLoop:
+    """The loop ``y = G u + w``, ``u = -F y``.
+
+    Attributes
+    ----------
+    S : control.StateSpace
+        ``w -> y``, the sensitivity of eq. (39).
+    SF : control.StateSpace
+        ``S F`` (``w -> -u``).
+    T : control.StateSpace
+        ``1 - S = G F S``.
+    poles : ndarray
+        Closed-loop poles (eigenvalues of the interconnection of the two realisations).
+    stable : bool
+        All poles have real part below ``-margin``.
+    """
+
+    S: control.StateSpace
+    SF: control.StateSpace
+    T: control.StateSpace
+    poles: np.ndarray
+    stable: bool
+
+
+def closed_loop(G, F, margin=0.0):
+    """State-space closed-loop maps and poles of ``y = G u + w``, ``u = -F y``.
+
+    Internal stability of the loop equals stability of these poles when neither realisation
+    has unstable hidden modes.
+    """
+    cl = lft(_feedback_plant(G), _negate(_as_ss(F, "F")))
+    A, B, C, D = _mats(cl)
+    S = _ss(A, B, C[:1], D[:1])
+    SF = _ss(A, B, -C[1:2], -D[1:2])
+    T = _ss(A, B, -C[:1], 1.0 - D[:1])
+    lam = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+    stable = bool(lam.size == 0 or lam.real.max() < -margin)
+    return ClosedLoop(S=S, SF=SF, T=T, poles=lam, stable=stable)
+
+
+def closed_loop_poles(G, F):
+    """The closed-loop poles of ``y = G u + w``, ``u = -F y``."""
+    return closed_loop(G, F).poles
+
+
+def is_closed_loop_stable(G, F, margin=0.0):
+    """True if every closed-loop pole has real part below ``-margin``."""
+    return closed_loop(G, F, margin=margin).stable
+
+
+def sensitivities(G, F, w_rad):
+    """Frequency responses ``(S, T, S F)`` on ``w_rad`` (rad/s), from those of ``G`` and ``F``."""
+    g, f = freqresp(G, w_rad), freqresp(F, w_rad)
+    s = 1.0 / (1.0 + g * f)
+    return s, g * f * s, s * f
+
+
+def relative_error(G0, G, w_rad):
+    """``Delta = G0/G - 1`` of eq. (43) (``Delta_u = 0``) on ``w_rad``."""
+    return freqresp(G0, w_rad) / freqresp(G, w_rad) - 1.0
+
+
+def band_max_db(f_hz, h, f_lo=None, f_hi=None):
+    """``max 20 log10 |h|`` over ``f_lo <= f <= f_hi`` (either end open)."""
+    f_hz = np.asarray(f_hz)
+    m = np.ones(f_hz.shape, bool)
+    if f_lo is not None:
+        m &= f_hz >= f_lo
+    if f_hi is not None:
+        m &= f_hz <= f_hi
+    if not m.any():
+        raise ValueError(f"no frequency of the grid lies in [{f_lo}, {f_hi}] Hz")
+    return float(20 * np.log10(np.abs(np.asarray(h)[m]).max()))
+
+
+def robust_stability(G0, G, F, w_rad, delta_u=0.0):
+    """The robust-stability conditions (44)-(46) for the true plant ``G0`` and design model ``G``.
+
+    Parameters
+    ----------
+    G0, G : control.StateSpace
+        True plant and design model.
+    F : control.StateSpace
+        Controller (``u = -F y``), stabilising ``G``.
+    w_rad : array_like
+        Grid for the pointwise conditions (45)-(46).
+    delta_u : float or array_like
+        ``|Delta_u|`` on the grid (the other, unmodelled, errors); default 0.
+
+    Returns
+    -------
+    dict
+        ``delta`` (complex, on the grid), ``t`` (complex), ``margin_pct``
+        ``= 100 (1/|T| - |Delta| - |Delta_u|)`` (eq. (46)), ``margin_min_pct``,
+        ``delta_t_norm`` ``= ||Delta T||_inf`` computed exactly as ``||(G0 - G) F S||_inf``
+        (eq. (44) with ``Delta_u = 0``), ``eq44``, ``eq46`` (bools) and
+        ``closed_loop_stable_true`` (the loop with ``G0`` checked directly).
+    """
+    cl = closed_loop(G, F)
+    if not cl.stable:
+        raise ValueError("F does not stabilise the design model G; (44)-(46) assume it does")
+    delta = relative_error(G0, G, w_rad)
+    _, t, _ = sensitivities(G, F, w_rad)
+    du = np.broadcast_to(np.abs(np.asarray(delta_u, dtype=float)), delta.shape)
+    margin = 100.0 * (1.0 / np.abs(t) - np.abs(delta) - du)
+    # (G0 - G) F S as one state-space system: G0 - G in parallel, then F S
+    A0, B0, C0, D0 = _mats(_as_ss(G0, "G0"))
+    Ag, Bg, Cg, Dg = _mats(_as_ss(G, "G"))
+    n0, ng = A0.shape[0], Ag.shape[0]
+    dG = _ss(np.block([[A0, np.zeros((n0, ng))], [np.zeros((ng, n0)), Ag]]),
+             np.vstack([B0, Bg]), np.hstack([C0, -Cg]), D0 - Dg)
+    Ad, Bd, Cd, Dd = _mats(dG)
+    As, Bs, Cs, Ds = _mats(cl.SF)
+    nd, ns = Ad.shape[0], As.shape[0]
+    dt = _ss(np.block([[As, np.zeros((ns, nd))], [Bd @ Cs, Ad]]), np.vstack([Bs, Bd @ Ds]),
+             np.hstack([Dd @ Cs, Cd]), Dd @ Ds)
+    dtn = hinf_norm(dt, tol=1e-8)
+    true_stable = is_closed_loop_stable(G0, F)
+    return dict(delta=delta, t=t, margin_pct=margin, margin_min_pct=float(margin.min()),
+                delta_t_norm=float(dtn), eq44=bool(dtn < 1.0),
+                eq46=bool(margin.min() > 0), closed_loop_stable_true=bool(true_stable))
+
+
+def performance_degradation(G0, G, F, w_rad):
+    """Eq. (47): ``S0`` of the true plant, ``S`` of the design model and the relative output
+    error ``dz = S0/S - 1 = -S0 Delta G F`` on ``w_rad``.
+
+    Returns ``(S0, S, dz)`` (complex arrays).
+    """
+    s0, _, _ = sensitivities(G0, F, w_rad)
+    s, _, _ = sensitivities(G, F, w_rad)
+    delta = relative_error(G0, G, w_rad)
+    dz = -s0 * delta * freqresp(G, w_rad) * freqresp(F, w_rad)
+    return s0, s, dz
