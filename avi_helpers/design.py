@@ -261,13 +261,19 @@ def v_weight(poles, zeta_factor=2.0, zeta_add=0.0):
     return VWeight(poles=poles, zeros=np.array(zeros), sys=out)
 
 
-def design_model(force_rigid, order=8):
+def design_model(force_rigid, order=8, minimal_tol=1e-9):
     """The design model ``G = 1 + G_D`` of Sec. 4: balanced truncation of the rigid-subframe
     total-force model to ``order`` states (the feedthrough, 1, is kept exactly).
 
-    Returns the :class:`~avi_helpers.reduction.BalancedTruncation` (``.sys`` is ``G``).
+    Modes that the actuator cannot excite or the force output cannot see (by symmetry, say)
+    make the 36-state model non-minimal; they are removed first (:func:`minimal_controller`
+    is the same ``tb01pd`` step), which changes no transfer function.
+
+    Returns the :class:`~avi_helpers.reduction.BalancedTruncation` (``.sys`` is ``G``) and
+    the order of the minimal realisation.
     """
-    return balanced_truncation(_as_ss(force_rigid, "force_rigid"), order=order)
+    Gm, _ = minimal_controller(_as_ss(force_rigid, "force_rigid"), tol=minimal_tol)
+    return balanced_truncation(Gm, order=order), Gm.nstates
 
 
 # ----------------------------------------------------------------------------------------------

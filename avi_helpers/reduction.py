@@ -16,7 +16,8 @@ from .realization import ModalForm, is_stable
 
 __all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
            "balanced_truncation", "BalancedTruncation", "modal_truncation", "ModalTruncation",
-           "modal_sum_bound", "require_stable"]
+           "modal_sum_bound", "require_stable", "sdof_modal_ss", "sdof_gramians_closed_form",
+           "sdof_hsv_closed_form"]
 
 
 def require_stable(sys, what="system"):
@@ -248,3 +249,28 @@ def modal_truncation(mf, keep, tol=1e-10):
     if err > bound * (1 + 1e-8) + 1e-14:
         raise RuntimeError(f"modal truncation error {err:.6g} exceeds the modal-sum bound {bound:.6g}")
     return ModalTruncation(red, keep, removed, err, bound)
+
+
+def sdof_modal_ss(omega0, eps, b=1.0, c=1.0):
+    """The 1-DOF system in the modal form of eq. (20): ``A = [[-w0 eps, w0 sqrt(1-eps^2)],
+    [-w0 sqrt(1-eps^2), -w0 eps]]``, ``B = [b, 0]^T``, ``C = [0, c]``."""
+    if not (omega0 > 0 and 0 < eps < 1):
+        raise ValueError(f"need omega0 > 0 and 0 < eps < 1, got omega0={omega0}, eps={eps}")
+    wd = omega0 * np.sqrt(1 - eps**2)
+    A = np.array([[-omega0 * eps, wd], [-wd, -omega0 * eps]])
+    return control.ss(A, [[b], [0.0]], [[0.0, c]], 0.0)
+
+
+def sdof_gramians_closed_form(omega0, eps, b=1.0, c=1.0):
+    """Closed-form Gramians ``(W_c, W_o)`` of eq. (20), eqs. (22)-(23)."""
+    r = np.sqrt(1 - eps**2)
+    Wc = b**2 / (4 * omega0) * np.array([[(eps**2 + 1) / eps, -r], [-r, (1 - eps**2) / eps]])
+    Wo = c**2 / (4 * omega0) * np.array([[(1 - eps**2) / eps, -r], [-r, (eps**2 + 1) / eps]])
+    return Wc, Wo
+
+
+def sdof_hsv_closed_form(omega0, eps, b=1.0, c=1.0):
+    """Closed-form Hankel singular values ``(gamma_1, gamma_2)`` of eq. (20), eq. (24)."""
+    pre = b**2 * c**2 * (1 - eps**2) / (16 * omega0**2 * eps**2)
+    root = 2 * eps * np.sqrt(eps**2 + 1)
+    return np.sqrt(pre * np.array([2 * eps**2 + 1 + root, 2 * eps**2 + 1 - root]))

@@ -1,0 +1,96 @@
+"""Gramians, HSVs, balanced and modal truncation and their bounds (eqs. (22)-(33), (38))."""
+
+import control
+import numpy as np
+import pytest
+
+from avi_helpers.examples import EQ27_READING, isolator_example, two_dof_ss
+from avi_helpers.realization import ModalForm, first_order_ss
+from avi_helpers import reduction as red
+
+W = np.geomspace(0.05, 50, 20000)
+
+
+def _peak(sys, w=W):
+    return np.abs(control.frequency_response(sys, w).complex.ravel()).max()
+
+
+@pytest.mark.parametrize("eps", [0.001, 0.01, 0.1, 0.5, 0.9])
+def test_sdof_gramians_eq22_24(eps):
+    s = red.sdof_modal_ss(2.0, eps, b=1.5, c=0.4)
+    Wc, Wo = red.gramians(s)
+    Wc0, Wo0 = red.sdof_gramians_closed_form(2.0, eps, b=1.5, c=0.4)
+    np.testing.assert_allclose(Wc, Wc0, rtol=1e-9, atol=1e-12 * np.abs(Wc0).max())
+    np.testing.assert_allclose(Wo, Wo0, rtol=1e-9, atol=1e-12 * np.abs(Wo0).max())
+    np.testing.assert_allclose(red.hankel_singular_values(s),
+                               red.sdof_hsv_closed_form(2.0, eps, b=1.5, c=0.4), rtol=1e-9)
+    # HSVs equal sqrt(eig(Wc Wo)) (their definition)
+    ev = np.sort(np.sqrt(np.linalg.eigvals(Wc0 @ Wo0).real))[::-1]
+    np.testing.assert_allclose(red.hankel_singular_values(s), ev, rtol=1e-9)
+
+
+def test_hinf_norm_against_dense_grid():
+    g = two_dof_ss(**EQ27_READING)
+    n, wpk = red.hinf_norm(g, return_freq=True)
+    wfine = np.linspace(wpk * 0.999, wpk * 1.001, 20001)
+    assert n >= _peak(g, wfine) * (1 - 1e-9)
+    assert n == pytest.approx(_peak(g, wfine), rel=1e-7)
+
+
+def test_hinf_norm_refuses_unstable():
+    g = control.ss([[0.1]], [[1.0]], [[1.0]], 0.0)
+    with pytest.raises(ValueError, match="not stable"):
+        red.hinf_norm(g)
+    with pytest.raises(ValueError, match="not stable"):
+        red.gramians(g)
+
+
+def test_balanced_realization_is_balanced():
+    g = two_dof_ss(**EQ27_READING)
+    gb, hsv, T, Tinv = red.balanced_realization(g)
+    Wc, Wo = red.gramians(gb)
+    np.testing.assert_allclose(Wc, np.diag(hsv), atol=1e-8 * hsv[0])
+    np.testing.assert_allclose(Wo, np.diag(hsv), atol=1e-8 * hsv[0])
+    np.testing.assert_allclose(T @ Tinv, np.eye(4), atol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs", [dict(order=2), dict(eliminate=[1, 2]), dict(eliminate=[0])])
+def test_balanced_truncation_bound_eq33(kwargs):
+    g = two_dof_ss(**EQ27_READING)
+    bt = red.balanced_truncation(g, **kwargs)
+    diff = control.ss(g) - bt.sys
+    assert bt.error == pytest.approx(red.hinf_norm(diff), rel=1e-8)
+    assert bt.error <= bt.bound
+    assert bt.bound == pytest.approx(2 * bt.hsv[bt.eliminated].sum())
+    assert bt.sys.nstates == 4 - bt.eliminated.size
+
+
+def test_balanced_truncation_refuses_nonminimal_and_bad_sets():
+    g = two_dof_ss(**EQ27_READING)
+    gnm = control.append(g, control.ss([[-1.0]], [[0.0]], [[0.0]], 0.0))
+    gnm = control.ss(gnm.A, gnm.B[:, :1], gnm.C[:1], 0.0)
+    with pytest.raises(ValueError, match="not minimal"):
+        red.balanced_truncation(gnm, order=2)
+    for bad, msg in ((dict(order=5), "out of range"), (dict(order=2.0), "integer"),
+                     (dict(eliminate=[4]), "out of range"), (dict(eliminate=[1, 1]), "repeated"),
+                     (dict(), "exactly one"), (dict(order=2, eliminate=[1]), "exactly one")):
+        with pytest.raises(ValueError, match=msg):
+            red.balanced_truncation(g, **bad)
+
+
+def test_modal_truncation_eq31_eq38(iso):
+    mf = ModalForm(first_order_ss(iso, "force"))
+    mt = red.modal_truncation(mf, [0, 1])
+    removed = mf.truncate(mt.removed, with_d=False)
+    full_minus_red = control.ss(mf.sys) - mt.sys
+    # eq. (31): the error of modal truncation equals ||H_Sigma2||
+    assert mt.error == pytest.approx(red.hinf_norm(full_minus_red), rel=1e-7)
+    assert mt.error == pytest.approx(red.hinf_norm(removed), rel=1e-9)
+    # eq. (38): bounded by the sum of the removed modes' norms
+    assert mt.error <= mt.bound
+    assert mt.bound == pytest.approx(sum(red.hinf_norm(mf.mode(r)) for r in mt.removed))
+
+
+def test_two_dof_reading_reproduces_eq30_within_1pct():
+    hsv = red.hankel_singular_values(two_dof_ss(**EQ27_READING))
+    np.testing.assert_allclose(hsv, [5.2765, 5.0210, 5.0088, 4.7386], rtol=0.01)
