@@ -36,10 +36,11 @@ import scipy.linalg as sla
 import slycot
 
 from .realization import is_stable
-from .reduction import balanced_truncation, hinf_norm
+from .reduction import balanced_truncation, gramians, hinf_norm
 
 __all__ = [
     "shelf", "band_weight", "VWeight", "v_weight", "lowest_modes", "design_model",
+    "balanced_minimal",
     "GeneralizedPlant", "generalized_plant", "check_assumptions",
     "lft", "SynthesisResult", "synthesize", "fixed_gamma_controller",
     "stable_unstable_split", "ReducedController", "reduce_controller",
@@ -261,18 +262,40 @@ def v_weight(poles, zeta_factor=2.0, zeta_add=0.0):
     return VWeight(poles=poles, zeros=np.array(zeros), sys=out)
 
 
-def design_model(force_rigid, order=8, minimal_tol=1e-9):
+def balanced_minimal(sys, rtol=1e-9):
+    """A balanced minimal realisation of a stable system: the square-root method keeping the
+    Hankel singular values above ``rtol`` times the largest."""
+    sys = _as_ss(sys, "system")
+    Wc, Wo = gramians(sys)
+
+    def fac(W):
+        ev, U = np.linalg.eigh(0.5 * (W + W.T))
+        return U * np.sqrt(np.clip(ev, 0.0, None))
+
+    Lc, Lo = fac(Wc), fac(Wo)
+    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    r = int(np.sum(hsv > rtol * hsv[0]))
+    si = 1.0 / np.sqrt(hsv[:r])
+    T = Lc @ Vt[:r].T * si
+    Ti = (U[:, :r] * si).T @ Lo.T
+    A, B, C, D = _mats(sys)
+    return _ss(Ti @ A @ T, Ti @ B, C @ T, D)
+
+
+def design_model(force_rigid, order=8, minimal_tol=1e-10):
     """The design model ``G = 1 + G_D`` of Sec. 4: balanced truncation of the rigid-subframe
     total-force model to ``order`` states (the feedthrough, 1, is kept exactly).
 
     Modes that the actuator cannot excite or the force output cannot see (by symmetry, say)
-    make the 36-state model non-minimal; they are removed first (:func:`minimal_controller`
-    is the same ``tb01pd`` step), which changes no transfer function.
+    make the 36-state model non-minimal; they are removed first by a balanced truncation of
+    the Hankel singular values below ``minimal_tol`` times the largest (which changes the
+    transfer function by at most twice their sum, reported in the notebook), so that the
+    8 states kept are the same as those of a direct balanced truncation.
 
     Returns the :class:`~avi_helpers.reduction.BalancedTruncation` (``.sys`` is ``G``) and
     the order of the minimal realisation.
     """
-    Gm, _ = minimal_controller(_as_ss(force_rigid, "force_rigid"), tol=minimal_tol)
+    Gm = balanced_minimal(_as_ss(force_rigid, "force_rigid"), rtol=minimal_tol)
     return balanced_truncation(Gm, order=order), Gm.nstates
 
 

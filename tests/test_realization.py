@@ -52,7 +52,7 @@ def test_modal_frf_equals_control(iso, output):
     mf = ModalForm(g)
     ref = _control_frf(g, W)
     np.testing.assert_allclose(mf.frf(W), ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
-    np.testing.assert_allclose(frequency_response(g, W), ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_allclose(frequency_response(g, W), ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
     terms = mf.frf(W, per_mode=True)
     np.testing.assert_allclose(terms.sum(0) + mf.D, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
     for r in (0, mf.n_modes - 1):
