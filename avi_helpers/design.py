@@ -45,7 +45,7 @@ __all__ = [
     "lft", "SynthesisResult", "synthesize", "fixed_gamma_controller",
     "stable_unstable_split", "ReducedController", "reduce_controller",
     "minimal_controller", "zeros", "freqresp", "cancellation_distances", "inverse_weight",
-    "pointwise_gamma_bound",
+    "pointwise_gamma_bound", "weights_from_params", "Design", "mixed_sensitivity_design",
 ]
 
 
@@ -923,3 +923,75 @@ def cancellation_distances(F, G, max_damping=0.2, v_zeros=None, closed_loop_pole
         dm = np.array([np.min(np.abs(cl - q)) for q in vz])
         out.update(m_zeros=vz, m_zero_cl_dist=dm, m_zero_cl_rel_dist=dm / np.abs(vz))
     return out
+
+
+# ----------------------------------------------------------------------------------------------
+# The whole procedure from a parameter dictionary
+# ----------------------------------------------------------------------------------------------
+
+_BAND_KEYS = ("f_lo_hz", "f_hi_hz", "g_low", "g_band", "g_high", "order")
+
+
+def weights_from_params(G, params):
+    """``(W1, W2, V)`` from a parameter dictionary (the layout of ``data/design_spec.json``).
+
+    ``params["W1"]`` and ``params["W2"]`` hold the :func:`band_weight` arguments
+    (``f_lo_hz, f_hi_hz, g_low, g_band, g_high, order``); ``params["V"]`` is ``None`` (``V = 1``)
+    or ``{"n_modes": 2, "zeta_factor": ...}`` for :func:`v_weight` on the ``n_modes``
+    lowest-frequency poles of ``G``.
+    """
+    out = []
+    for name in ("W1", "W2"):
+        p = params.get(name)
+        if not isinstance(p, dict):
+            raise ValueError(f"params[{name!r}] must be a dict with keys {_BAND_KEYS}")
+        missing = [k for k in _BAND_KEYS if k not in p]
+        if missing:
+            raise ValueError(f"params[{name!r}] lacks {missing}")
+        out.append(band_weight(*(p[k] for k in _BAND_KEYS)))
+    pv = params.get("V")
+    if pv is None:
+        V = 1.0
+    else:
+        V = v_weight(lowest_modes(G, int(pv.get("n_modes", 2))),
+                     zeta_factor=pv.get("zeta_factor", 2.0), zeta_add=pv.get("zeta_add", 0.0))
+    return out[0], out[1], V
+
+
+@dataclass
+class Design:
+    """A complete mixed-sensitivity design: weights, plant, synthesis and reduced controller."""
+
+    params: dict
+    W1: control.StateSpace
+    W2: control.StateSpace
+    V: object
+    P: GeneralizedPlant
+    result: SynthesisResult
+    reduced: object = None
+
+    @property
+    def F(self):
+        """The reduced controller if there is one, else the full one."""
+        return self.reduced.F if self.reduced is not None else self.result.F
+
+
+def mixed_sensitivity_design(G, params, reduced_order=None, **synth_kw):
+    """Weights from ``params``, the generalized plant, the verified synthesis and, if
+    ``reduced_order`` is given, the reduced controller verified on the same plant.
+
+    Raises
+    ------
+    RuntimeError
+        If the reduced controller does not stabilise the design model.
+    """
+    W1, W2, V = weights_from_params(G, params)
+    P = generalized_plant(G, W1, W2, V)
+    res = synthesize(P, **synth_kw)
+    red = None
+    if reduced_order is not None and reduced_order < res.order:
+        red = reduce_controller(res.F, reduced_order, P)
+        if not red.closed_loop_stable:
+            raise RuntimeError(f"the controller reduced to order {reduced_order} does not "
+                               "stabilise the design model")
+    return Design(params=params, W1=W1, W2=W2, V=V, P=P, result=res, reduced=red)

@@ -31,6 +31,8 @@ __all__ = [
     "peak_contribution",
     "blackwood_condition",
     "partial_sums",
+    "truncation_conditions",
+    "dominant_modes",
 ]
 
 
@@ -336,3 +338,34 @@ def partial_sums(terms, keep):
     mask = np.zeros(terms.shape[0], dtype=bool)
     mask[keep] = True
     return terms[mask].sum(axis=0), terms[~mask].sum(axis=0)
+
+
+def truncation_conditions(h_sigma1, h_sigma2, factor=10.0):
+    """Evaluate the conditions (14)-(16) over frequency, reading ``a << b`` as ``factor * a < b``.
+
+    Returns
+    -------
+    dict of (n_freq,) bool arrays
+        ``"eq14"``: ``|H_Sigma2| << |1 + H_Sigma1|`` (the modes of H_Sigma2 can be neglected);
+        ``"eq15"``: ``|H_Sigma1| << 1``; ``"eq16"``: ``|H_Sigma2| << 1``.
+    """
+    if factor <= 1:
+        raise ValueError(f"factor must exceed 1 to mean 'much smaller', got {factor}")
+    a1, a2 = np.abs(h_sigma1), np.abs(h_sigma2)
+    return {"eq14": factor * a2 < np.abs(1 + h_sigma1), "eq15": factor * a1 < 1,
+            "eq16": factor * a2 < 1}
+
+
+def dominant_modes(peak, threshold):
+    """Indices of the modes whose peak contribution (eq. (17)) exceeds ``threshold``, largest first.
+
+    ``peak`` is the per-mode maximum of ``|h_r|`` (from :func:`peak_contribution`, or the
+    H-inf norms of the exact modal terms ``h_r^ss``); NaN entries (rigid-body modes) count
+    as dominant, since eq. (17) cannot vouch for them.
+    """
+    peak = np.asarray(peak, dtype=float)
+    if threshold <= 0:
+        raise ValueError(f"threshold must be positive, got {threshold}")
+    score = np.where(np.isnan(peak), np.inf, peak)
+    idx = np.flatnonzero(score > threshold)
+    return idx[np.argsort(-score[idx])]

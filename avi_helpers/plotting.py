@@ -21,10 +21,10 @@ def use_style():
     """Apply the project's matplotlib style (call once in each notebook's setup cell)."""
     mpl.rcParams.update({
         "figure.figsize": (7.0, 4.0), "figure.dpi": 100, "savefig.dpi": 150,
-        "axes.grid": True, "grid.alpha": 0.35, "grid.which": "both",
+        "axes.grid": True, "grid.alpha": 0.35, "axes.grid.which": "both",
         "axes.prop_cycle": mpl.cycler(color=["k", "tab:blue", "tab:red", "tab:green"]),
         "lines.linewidth": 1.3, "font.size": 10, "legend.fontsize": 9,
-        "legend.framealpha": 0.9, "savefig.bbox": "tight",
+        "legend.framealpha": 0.9, "savefig.bbox": "tight", "figure.constrained_layout.use": True,
     })
 
 

@@ -19,7 +19,8 @@ import scipy.linalg as sla
 
 from .modal import MechanicalSystem, check_finite
 
-__all__ = ["first_order_ss", "ModalForm", "frequency_response", "is_stable"]
+__all__ = ["first_order_ss", "ModalForm", "frequency_response", "is_stable", "zeros",
+           "pole_zero_distance"]
 
 _OUTPUTS = ("force", "accel", "disp")
 
@@ -274,3 +275,30 @@ class ModalForm:
         real = nr @ drinv + w2 * ((2 * a * alpha) @ inv) + (-cb * pr) @ inv1
         imag = w * (alpha @ drinv - (2 * a * nr) @ inv) - w * (cb @ inv1)
         return real + 1j * imag + (self.D if with_d else 0.0)
+
+
+def zeros(sys):
+    """Transmission zeros of a SISO state-space system (slycot ``ab08nd`` via python-control)."""
+    _siso(sys, "zeros")
+    return np.asarray(control.zeros(sys), dtype=complex)
+
+
+def pole_zero_distance(sys):
+    """How closely each pole of ``sys`` is cancelled by a zero (Remark 4, Fig. 10).
+
+    Returns
+    -------
+    poles : ndarray
+        The poles with ``Im >= 0``, sorted by ``Im``.
+    rel_dist : ndarray
+        ``min_z |p - z| / |p|`` for each pole: near 0 for an (approximately) cancelled pole,
+        ``inf`` if the system has no finite zeros.
+    """
+    p = np.linalg.eigvals(np.asarray(sys.A))
+    p = p[p.imag >= 0]
+    p = p[np.argsort(p.imag)]
+    z = zeros(sys)
+    if z.size == 0:
+        return p, np.full(p.shape, np.inf)
+    d = np.abs(p[:, None] - z[None, :]).min(axis=1) / np.abs(p)
+    return p, d

@@ -26,7 +26,7 @@ from .reduction import hinf_norm
 
 __all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_stable",
            "sensitivities", "relative_error", "robust_stability", "performance_degradation",
-           "band_max_db"]
+           "band_max_db", "spec_metrics"]
 
 
 def _feedback_plant(G):
@@ -174,3 +174,38 @@ def performance_degradation(G0, G, F, w_rad):
     delta = relative_error(G0, G, w_rad)
     dz = -s0 * delta * freqresp(G, w_rad) * freqresp(F, w_rad)
     return s0, s, dz
+
+
+def spec_metrics(G, F, f_hz, spec):
+    """The closed-loop numbers of the specifications (40) for the loop ``(G, F)``.
+
+    Parameters
+    ----------
+    G, F : control.StateSpace
+    f_hz : array_like
+        Evaluation grid (Hz), refined around lightly damped poles.
+    spec : dict
+        ``band_hz`` ``[30, 200]``, ``sf_low_f_hz`` ``10``, ``outband_hz`` ``[15, 400]``.
+
+    Returns
+    -------
+    dict
+        ``s_band_max_db`` (worst ``|S|`` in the band), ``sf_low_max_db`` (worst ``|S F|`` below
+        ``sf_low_f_hz``), ``s_peak_db`` (``||S||_inf`` by ``ab13dd``, not on the grid),
+        ``s_outband_max_abs_db`` (largest ``| 20 log10 |S| |`` below ``outband_hz[0]`` and above
+        ``outband_hz[1]``), ``stable``.
+    """
+    f = np.asarray(f_hz, dtype=float)
+    cl = closed_loop(G, F)
+    if not cl.stable:
+        return dict(s_band_max_db=np.nan, sf_low_max_db=np.nan, s_peak_db=np.inf,
+                    s_outband_max_abs_db=np.nan, stable=False)
+    s, _, sf = sensitivities(G, F, 2 * np.pi * f)
+    lo, hi = spec["band_hz"]
+    o_lo, o_hi = spec["outband_hz"]
+    out = (f <= o_lo) | (f >= o_hi)
+    return dict(s_band_max_db=band_max_db(f, s, lo, hi),
+                sf_low_max_db=band_max_db(f, sf, None, spec["sf_low_f_hz"]),
+                s_peak_db=float(20 * np.log10(hinf_norm(cl.S, tol=1e-8))),
+                s_outband_max_abs_db=float(np.abs(20 * np.log10(np.abs(s[out]))).max()),
+                stable=True)
