@@ -854,6 +854,12 @@ def reduce_controller(F, order, P=None, minimal_tol=1e-9):
     if order < nu_:
         raise ValueError(f"order {order} is below the {nu_} unstable controller modes, which "
                          "balanced truncation must keep")
+    # a balanced minimal realisation of the stable part first (tb01pd can leave states with
+    # HSVs at round-off level, which the balanced truncation refuses)
+    Fs = balanced_minimal(Fs, rtol=minimal_tol)
+    if order - nu_ >= Fs.nstates:
+        raise ValueError(f"order {order} is not below the controller's minimal order "
+                         f"{Fs.nstates + nu_}: nothing to reduce")
     bt = balanced_truncation(Fs, order=order - nu_)
     Fr = _parallel(bt.sys, Fu) if nu_ else bt.sys
     stable, ach = None, np.nan
