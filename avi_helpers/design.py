@@ -386,7 +386,8 @@ def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states=True):
     G : control.StateSpace
         The (SISO) design plant.
     W1, W2 : number, TransferFunction or StateSpace
-        Weights on ``S`` and ``S F``. ``W2`` must be biproper (``D12`` full rank).
+        Weights on ``S`` and ``S F``. ``D12 = [W1(inf) G(inf); W2(inf)]`` must not vanish:
+        ``W2`` biproper, or ``W1`` biproper when ``G`` is.
     V : number, VWeight, TransferFunction or StateSpace
         The disturbance weight, biproper (``D21 = V(inf) != 0``).
     v_poles : array_like, optional
@@ -494,7 +495,7 @@ def check_assumptions(P, nw, nu, nz, ny, tol=1e-8):
     if np.linalg.matrix_rank(D12, tol=tol * scale) < nu:
         raise ValueError("D12 is not full column rank: the control input does not reach the "
                          "performance outputs directly; make W2 biproper (a non-zero gain at "
-                         "infinite frequency)")
+                         "infinite frequency), or W1 biproper when G is")
     if np.linalg.matrix_rank(D21, tol=tol * scale) < ny:
         raise ValueError("D21 is not full row rank: the disturbance does not reach the "
                          "measurement directly; make V biproper (V(inf) != 0)")

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-__all__ = ["REPO_ROOT", "DATA_DIR", "NOTEBOOKS_DIR", "RESULTS_DIR", "output_dirs"]
+__all__ = ["REPO_ROOT", "DATA_DIR", "NOTEBOOKS_DIR", "RESULTS_DIR", "output_dirs", "paper_number"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DATA_DIR = REPO_ROOT / "data"
@@ -28,3 +28,14 @@ def output_dirs(output_dir=None):
     for p in (root, figures, values):
         p.mkdir(parents=True, exist_ok=True)
     return root, figures, values
+
+
+def paper_number(key):
+    """A number printed in the paper, from ``data/paper_numbers.json`` (``value`` or the whole entry)."""
+    import json
+
+    table = json.loads((DATA_DIR / "paper_numbers.json").read_text())
+    if key not in table or key.startswith("_"):
+        raise KeyError(f"no paper number {key!r}; known: {sorted(k for k in table if not k.startswith('_'))}")
+    entry = table[key]
+    return entry.get("value", entry)

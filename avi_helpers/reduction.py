@@ -17,7 +17,7 @@ from .realization import ModalForm, is_stable
 __all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
            "balanced_truncation", "BalancedTruncation", "modal_truncation", "ModalTruncation",
            "modal_sum_bound", "require_stable", "sdof_modal_ss", "sdof_gramians_closed_form",
-           "sdof_hsv_closed_form"]
+           "sdof_hsv_closed_form", "balanced_state_modes"]
 
 
 def require_stable(sys, what="system"):
@@ -274,3 +274,21 @@ def sdof_hsv_closed_form(omega0, eps, b=1.0, c=1.0):
     pre = b**2 * c**2 * (1 - eps**2) / (16 * omega0**2 * eps**2)
     root = 2 * eps * np.sqrt(eps**2 + 1)
     return np.sqrt(pre * np.array([2 * eps**2 + 1 + root, 2 * eps**2 + 1 - root]))
+
+
+def balanced_state_modes(sys, mf):
+    """Which mode each balanced state belongs to: the share of each balanced state's direction
+    in each mode's subspace of the modal form ``mf`` (Sec. 3.3, the interleaving pitfall).
+
+    Returns
+    -------
+    share : (n_states, n_modes) ndarray
+        Row ``i`` is balanced state ``i`` (descending HSV); rows sum to 1.
+    """
+    _, _, Tb, _ = balanced_realization(sys)
+    Z = np.linalg.solve(np.asarray(mf.T), Tb)   # modal coordinates of each balanced direction
+    # normalise modal coordinates by the modal form's own scale so that shares are comparable
+    share = np.zeros((Z.shape[1], mf.n_modes))
+    for r in range(mf.n_modes):
+        share[:, r] = np.sum(Z[mf.states(r)] ** 2, axis=0)
+    return share / share.sum(axis=1, keepdims=True)

@@ -161,7 +161,7 @@ class EngineModel:
 
 
 def build_engine_model(params=None, subframe="flexible", n_flex=24, method="craig-bampton",
-                       n_fixed=None):
+                       n_fixed=None, residual=None):
     """Build and linearise the engine / torque-rod / subframe model of Sec. 2.
 
     Parameters
@@ -181,6 +181,9 @@ def build_engine_model(params=None, subframe="flexible", n_flex=24, method="crai
         Subframe reduction, see :func:`~avi_helpers.engine.subframe.subframe_basis`.
     n_fixed : int, optional
         Fixed-interface modes in the Craig-Bampton basis (default ``2 n_flex``).
+    residual : {None, "actuator"}
+        ``"actuator"``: the last flexible coordinate is the residual attachment mode of the
+        actuator force on the subframe instead of the 24th eigenmode (same number of DOFs).
 
     Returns
     -------
@@ -204,7 +207,14 @@ def build_engine_model(params=None, subframe="flexible", n_flex=24, method="crai
         fe = build_frame(pv["subframe"])
     except KeyError as err:
         raise ValueError(f"missing parameter {err.args[0]!r}") from None
-    basis = subframe_basis(fe, n_flex=n_flex, method=method, n_fixed=n_fixed)
+    load = None
+    if residual == "actuator":
+        act = bushings[pv["actuator"]]
+        load = np.zeros(fe.n_dof)
+        load[fe.node_dofs(pv["actuator"])[:3]] = -act.R[0]
+    elif residual is not None:
+        raise ValueError(f"residual must be 'actuator' or None, got {residual!r}")
+    basis = subframe_basis(fe, n_flex=n_flex, method=method, n_fixed=n_fixed, attachment=load)
     asm = assemble(bodies, basis, bushings, g=g, zeta_flex=zeta, actuator=pv["actuator"])
     eq = solve_equilibrium(asm)
     M, C, K, q, v, k, c = linearise(asm, eq)

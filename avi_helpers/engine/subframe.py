@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 
 __all__ = ["tube_section", "beam_element", "FrameFE", "build_frame", "rigid_body_modes",
-           "craig_bampton", "SubframeBasis", "subframe_basis", "skew"]
+           "craig_bampton", "residual_attachment", "SubframeBasis", "subframe_basis", "skew"]
 
 
 def skew(r):
@@ -135,6 +135,8 @@ class FrameFE:
         brackets and stubs (local structure); used to tell global from local flexible modes.
     elem_K : list of (12, 12) ndarray
         Element stiffness matrices, for strain energy per element.
+    elem_member : list of str
+        The member (tube) each element belongs to.
     """
 
     nodes: np.ndarray
@@ -144,6 +146,7 @@ class FrameFE:
     elem_nodes: np.ndarray
     elem_group: list
     elem_K: list = field(repr=False)
+    elem_member: list = field(default_factory=list)
 
     @property
     def n_dof(self):
@@ -211,7 +214,7 @@ def build_frame(sf):
         nodes.append(p)
         return len(nodes) - 1
 
-    elems, groups, secs, ups = [], [], [], []
+    elems, groups, secs, ups, members = [], [], [], [], []
     for name, mem in sf["members"].items():
         a, b = _point(mem["a"], f"members.{name}.a"), _point(mem["b"], f"members.{name}.b")
         ne = int(mem["n_elem"])
@@ -223,6 +226,7 @@ def build_frame(sf):
         for i, j in zip(ids[:-1], ids[1:]):
             elems.append((i, j))
             groups.append(mem.get("group", "frame"))
+            members.append(name)
             secs.append(sec)
             ups.append(up)
     nodes = np.array(nodes)
@@ -254,7 +258,7 @@ def build_frame(sf):
         M[6 * i + np.arange(3), 6 * i + np.arange(3)] += m
         M[6 * i + 3 + np.arange(3), 6 * i + 3 + np.arange(3)] += J
     names = {nm: find(_point(p, f"attach.{nm}"), f"attach.{nm}") for nm, p in sf["attach"].items()}
-    return FrameFE(nodes, K, M, names, np.array(elems), groups, elem_K)
+    return FrameFE(nodes, K, M, names, np.array(elems), groups, elem_K, members)
 
 
 def rigid_body_modes(nodes, origin=(0.0, 0.0, 0.0)):
@@ -339,7 +343,23 @@ class SubframeBasis:
         return self.Phi[self.fe.node_dofs(name), :]
 
 
-def subframe_basis(fe, n_flex=24, method="craig-bampton", n_fixed=None, interface=None):
+def residual_attachment(fe, load, flex_kept, omega_kept):
+    """Residual attachment mode of ``load``: its static inertia-relief response minus the kept modes' part.
+
+    ``u = (K^+ - Phi_k diag(1/omega_k^2) Phi_k^T) f``, with ``K^+ f`` the elastic
+    (inertia-relief) flexibility, computed from all flexible eigenmodes of the FE model.
+    Adding it to the kept modes makes the static response to ``load`` exact.
+    """
+    lam, X = sla.eigh(fe.K, fe.M)
+    Xf, lf = X[:, 6:], lam[6:]
+    u = Xf @ ((Xf.T @ load) / lf)
+    if flex_kept.shape[1]:
+        u -= flex_kept @ ((flex_kept.T @ load) / omega_kept**2)
+    return u
+
+
+def subframe_basis(fe, n_flex=24, method="craig-bampton", n_fixed=None, interface=None,
+                   attachment=None):
     """Rigid-body + flexible-mode basis of the free subframe.
 
     Parameters
@@ -357,6 +377,11 @@ def subframe_basis(fe, n_flex=24, method="craig-bampton", n_fixed=None, interfac
         Fixed-interface modes for Craig-Bampton (default ``2 n_flex``).
     interface : list of str, optional
         Names of interface nodes (default: all attachment points).
+    attachment : (n_fe,) array_like, optional
+        A load pattern (e.g. the actuator force on the subframe). If given, the last of the
+        ``n_flex`` flexible coordinates is its residual attachment mode
+        (:func:`residual_attachment`) instead of the ``n_flex``-th eigenmode, and the basis is
+        re-orthonormalised (the static response to that load is then exact).
 
     Returns
     -------
@@ -381,6 +406,12 @@ def subframe_basis(fe, n_flex=24, method="craig-bampton", n_fixed=None, interfac
     if not (0 <= n_flex <= n_avail):
         raise ValueError(f"n_flex must be between 0 and {n_avail}, got {n_flex}")
     flex = modes[:, 6:6 + n_flex]
+    if attachment is not None and n_flex > 0:
+        flex = flex[:, :n_flex - 1]
+        wk = np.sqrt(np.maximum(lam[6:6 + n_flex - 1], 0.0))
+        fk = flex / np.sqrt(np.einsum("ij,ik,kj->j", flex, fe.M, flex))
+        ra = residual_attachment(fe, np.asarray(attachment, float), fk, wk)
+        flex = np.column_stack([flex, ra])
     # exact mass-orthogonality to the rigid motion, then mass normalisation
     flex = flex - R @ np.linalg.solve(Mrr, R.T @ fe.M @ flex)
     mf = flex.T @ fe.M @ flex
