@@ -112,7 +112,8 @@ def band_max_db(f_hz, h, f_lo=None, f_hi=None):
         m &= f_hz <= f_hi
     if not m.any():
         raise ValueError(f"no frequency of the grid lies in [{f_lo}, {f_hi}] Hz")
-    return float(20 * np.log10(np.abs(np.asarray(h)[m]).max()))
+    with np.errstate(divide="ignore"):
+        return float(20 * np.log10(np.abs(np.asarray(h)[m]).max()))
 
 
 def robust_stability(G0, G, F, w_rad, delta_u=0.0):
