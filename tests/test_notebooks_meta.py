@@ -1,0 +1,40 @@
+"""Notebook conventions: stripped outputs, one `parameters` cell with comments, fixed cell order."""
+
+import json
+import re
+
+import pytest
+
+from avi_helpers.paths import NOTEBOOKS_DIR
+
+NOTEBOOKS = sorted(NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
+EXPECTED = ["01_modal_theory", "02_truncation_pitfalls"]
+
+
+def test_expected_notebooks_exist():
+    stems = [p.stem for p in NOTEBOOKS]
+    for s in EXPECTED:
+        assert s in stems, f"missing notebook {s}"
+    assert len(set(s[:2] for s in stems)) == len(stems), "two notebooks share a number"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_conventions(path):
+    nb = json.loads(path.read_text())
+    cells = nb["cells"]
+    assert nb["metadata"]["kernelspec"]["name"] == "python3"
+    for c in cells:
+        if c["cell_type"] == "code":
+            assert not c.get("outputs"), f"{path.name}: committed with outputs"
+            assert c.get("execution_count") is None, f"{path.name}: execution counts not stripped"
+    tagged = [i for i, c in enumerate(cells) if "parameters" in c["metadata"].get("tags", [])]
+    assert tagged == [2], f"{path.name}: the parameters cell must be cell 3 and unique, got {tagged}"
+    assert cells[0]["cell_type"] == "markdown" and "".join(cells[0]["source"]).startswith("# ")
+    assert cells[1]["cell_type"] == "code" and "use_style()" in "".join(cells[1]["source"])
+    params = "".join(cells[2]["source"]).splitlines()
+    assert any(re.match(r"output_dir\s*=", ln) for ln in params)
+    for ln in params:
+        if ln.strip() and not ln.lstrip().startswith("#"):
+            assert "#" in ln, f"{path.name}: parameter without a comment: {ln!r}"
+    text = json.dumps(nb)
+    assert "sys.path" not in text, f"{path.name} edits sys.path"

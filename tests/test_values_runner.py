@@ -1,0 +1,103 @@
+"""The values book, the comparison table and the headless runner."""
+
+import csv
+import json
+
+import nbformat
+import numpy as np
+import pytest
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+from avi_helpers import reproduce
+from avi_helpers.values import ValueBook, comparison_rows, rel_diff, write_comparison
+
+
+def test_value_book_roundtrip(tmp_path):
+    vb = ValueBook("99_test")
+    vb.add("a", np.float64(2.0), paper=1.6, unit="-", source="Eq. (1)")
+    vb.add("b", np.array([1, 2]), source="Table 1")
+    vb.add("c", np.bool_(True))
+    with pytest.raises(ValueError, match="recorded twice"):
+        vb.add("a", 1.0)
+    with pytest.raises(ValueError, match="complex"):
+        vb.add("z", 1j)
+    vb.save(tmp_path)
+    data = json.loads((tmp_path / "99_test.json").read_text())
+    assert data["a"] == {"paper": 1.6, "reproduced": 2.0, "unit": "-", "source": "Eq. (1)", "note": ""}
+    assert data["b"]["reproduced"] == [1, 2] and data["c"]["reproduced"] is True
+    rows = comparison_rows(tmp_path)
+    assert rows[0]["rel_diff"] == pytest.approx(0.25)
+    write_comparison(tmp_path, tmp_path)
+    with open(tmp_path / "comparison.csv") as fh:
+        got = list(csv.DictReader(fh))
+    assert [r["key"] for r in got] == ["a", "b", "c"]
+    assert list(got[0]) == ["notebook", "key", "paper", "reproduced", "rel_diff", "unit", "source"]
+    assert "| 99_test | `a` | 1.6 | 2 | +25.0 % |" in (tmp_path / "summary.md").read_text()
+
+
+def test_rel_diff():
+    assert rel_diff(2.0, 3.0) == pytest.approx(0.5)
+    assert rel_diff(None, 3.0) is None and rel_diff(0.0, 1.0) is None and rel_diff(True, 1.0) is None
+
+
+def _notebook(path, body, params="output_dir = 'results'  # out\nx = 1  # a parameter"):
+    nb = new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    p = new_code_cell(params)
+    p.metadata["tags"] = ["parameters"]
+    nb.cells = [new_markdown_cell("# t"), new_code_cell("import json, pathlib"), p, new_code_cell(body)]
+    nbformat.write(nb, path)
+
+
+GOOD = """
+root = pathlib.Path(output_dir) / 'values'
+root.mkdir(parents=True, exist_ok=True)
+(root / 'NAME.json').write_text(json.dumps({'x': {'paper': 1, 'reproduced': x, 'unit': '',
+                                                 'source': 's'}}))
+"""
+
+
+@pytest.fixture
+def fake_notebooks(tmp_path):
+    d = tmp_path / "nbs"
+    d.mkdir()
+    _notebook(d / "01_good.ipynb", GOOD.replace("NAME", "01_good"))
+    _notebook(d / "02_bad.ipynb", "raise RuntimeError('broken on purpose')")
+    _notebook(d / "03_good.ipynb", GOOD.replace("NAME", "03_good"))
+    return d
+
+
+def test_runner_refuses_unknown_parameter(fake_notebooks, tmp_path):
+    with pytest.raises(ValueError, match="unknown parameter"):
+        reproduce.run(params={"y": 2}, output_dir=tmp_path / "out", notebooks_dir=fake_notebooks)
+    assert not (tmp_path / "out" / "notebooks").exists() or not any((tmp_path / "out" / "notebooks").iterdir())
+
+
+def test_runner_selection(fake_notebooks):
+    assert [p.stem for p in reproduce.find_notebooks(["3", "01_good"], fake_notebooks)] == ["01_good", "03_good"]
+    with pytest.raises(ValueError, match="no notebook matches"):
+        reproduce.find_notebooks(["7"], fake_notebooks)
+
+
+def test_runner_reports_failure_and_writes_the_rest(fake_notebooks, tmp_path):
+    out = tmp_path / "out"
+    status = reproduce.run(params={"x": 5}, output_dir=out, notebooks_dir=fake_notebooks,
+                           progress=False, log=lambda *a: None)
+    assert status["01_good"] is None and status["03_good"] is None
+    assert "RuntimeError" in status["02_bad"] and "broken on purpose" in status["02_bad"]
+    assert (out / "notebooks" / "03_good.ipynb").exists()
+    assert (out / "html" / "01_good.html").exists()
+    rows = list(csv.DictReader(open(out / "comparison.csv")))
+    assert [(r["notebook"], r["reproduced"]) for r in rows] == [("01_good", "5"), ("03_good", "5")]
+
+
+def test_runner_cli_exit_codes(fake_notebooks, tmp_path, monkeypatch):
+    monkeypatch.setattr(reproduce, "NOTEBOOKS_DIR", fake_notebooks)
+    monkeypatch.setattr(reproduce, "run", lambda *a, **k: (_ for _ in ()).throw(ValueError("unknown parameter(s) ['q']")))
+    assert reproduce.main(["-p", "q", "1"]) == 2
+
+
+def test_parse_value():
+    assert reproduce.parse_value("3") == 3 and reproduce.parse_value("2.5e3") == 2500.0
+    assert reproduce.parse_value("False") is False and reproduce.parse_value("None") is None
+    assert reproduce.parse_value("[1, 2]") == [1, 2] and reproduce.parse_value("a.npz") == "a.npz"
