@@ -1,0 +1,192 @@
+"""Analyses of the engine model for Sec. 2 and 3.4: FRFs, flexible-vs-rigid differences,
+convergence, dominant modes, mode directions and pole/zero cancellation.
+"""
+
+import copy
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from ..reduction import balanced_truncation, hinf_norm
+from ..realization import first_order_ss, frequency_response, pole_zero_distance
+from . import build_engine_model, plain, set_value
+
+__all__ = ["frf", "max_rel_diff", "select_dominant_modes", "mode_direction",
+           "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation", "modal_hsv",
+           "balanced_reduction"]
+
+
+def frf(system, f_hz, output="force"):
+    """Exact frequency response of ``system`` (MechanicalSystem) at ``f_hz`` for ``output``."""
+    return frequency_response(first_order_ss(system, output), 2 * np.pi * np.asarray(f_hz, float))
+
+
+def max_rel_diff(h_ref, h, f_hz, band=(20.0, 1000.0)):
+    """``max |h - h_ref| / |h_ref|`` over ``band`` (Hz), and the frequency where it occurs."""
+    f_hz = np.asarray(f_hz)
+    sel = (f_hz >= band[0]) & (f_hz <= band[1])
+    d = np.abs(np.asarray(h) - np.asarray(h_ref))[sel] / np.abs(np.asarray(h_ref))[sel]
+    i = int(np.argmax(d))
+    return float(d[i]), float(f_hz[sel][i])
+
+
+def select_dominant_modes(mf, w, n_states=8):
+    """Choose the modes of ``H_Sigma1`` (eq. (37)) by greedy modal truncation.
+
+    Starting from no modes, repeatedly add the mode whose inclusion makes
+    ``max_w |H_Sigma2(i w)|`` (the modal-truncation error of eq. (31), evaluated on the grid
+    ``w``) smallest, until the kept modes have ``n_states`` states (a complex mode has two,
+    a real pole one).
+
+    Parameters
+    ----------
+    mf : ModalForm
+        Modal realisation of the total-force transfer function (its D is ignored).
+    w : array_like
+        Frequency grid (rad/s); refine it around the resonances.
+    n_states : int
+        State budget of the reduced model (the paper's 8th-order model: 8).
+
+    Returns
+    -------
+    keep : list of int
+        Zero-based mode indices, in the order they were chosen.
+    ranking : ndarray
+        All modes by decreasing ``max_w |h_r^ss|`` (the individual contribution, eq. (17)).
+    """
+    terms = mf.frf(w, per_mode=True)
+    size = np.array([mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes)])
+    total = terms.sum(axis=0)
+    keep, states = [], 0
+    while states < n_states:
+        best, best_err = None, np.inf
+        s1 = terms[keep].sum(axis=0) if keep else 0.0
+        for r in range(mf.n_modes):
+            if r in keep or states + size[r] > n_states:
+                continue
+            err = np.abs(total - s1 - terms[r]).max()
+            if err < best_err:
+                best, best_err = r, err
+        if best is None:
+            break
+        keep.append(best)
+        states += size[best]
+    ranking = np.argsort(-np.abs(terms).max(axis=1))
+    return keep, ranking
+
+
+def mode_direction(model, pole):
+    """How well the mode with ``pole`` is aligned with the actuator.
+
+    Returns ``|q^T phi| / |d_B1(phi)|``: the passive-stage extension relative to the
+    magnitude of the relative displacement across B1 (translations), 1 if the mode moves
+    B1 purely along the actuator, 0 if perpendicular to it (Sec. 3.4, Fig. 9).
+    """
+    s = model.system
+    n = s.n
+    Minv = np.linalg.inv(s.M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ s.K, -Minv @ s.C]])
+    lam, V = np.linalg.eig(A)
+    phi = V[:n, int(np.argmin(np.abs(lam - pole)))]
+    L = model.assembly.L[model.assembly.actuator]
+    if model.kind == "rigid":
+        L = L[:, :n]
+    d = L[:3] @ phi
+    return float(abs(s.q @ phi) / np.linalg.norm(d))
+
+
+def move_actuator(params, y):
+    """Parameters with B1 (and the torque-rod, kept parallel) moved sideways to ``y`` (m).
+
+    B1 stays on the rear cross member; ``y`` must be one of its nodes. The engine-side
+    point B2 moves with it, so the rod keeps its direction.
+    """
+    pv = plain(params)
+    p = copy.deepcopy(params)
+    b1 = list(pv["bushings"]["B1"]["point"])
+    b2 = list(pv["bushings"]["B2"]["point"])
+    b1[1] = b2[1] = float(y)
+    p = set_value(p, "bushings.B1.point", b1)
+    p = set_value(p, "bushings.B2.point", b2)
+    att = dict(pv["subframe"]["attach"])
+    att["B1"] = b1
+    p = set_value(p, "subframe.attach", att)
+    h = dict(pv["subframe"]["masses"]["B1_housing"])
+    h["at"] = b1
+    return set_value(p, "subframe.masses.B1_housing", h)
+
+
+def flex_rigid_sweep(params, ys, dampings, f_hz, band=(20.0, 1000.0)):
+    """``flex_rel_diff`` for force and acceleration over B1 positions and passive-stage damping.
+
+    Returns
+    -------
+    dict
+        ``"force"``, ``"accel"``: arrays of shape ``(len(ys), len(dampings))`` of
+        ``max |H_flex - H_rigid| / |H_flex|`` over ``band``.
+    """
+    out = {"force": np.zeros((len(ys), len(dampings))), "accel": np.zeros((len(ys), len(dampings)))}
+    for i, y in enumerate(ys):
+        p_y = move_actuator(params, y)
+        for j, c in enumerate(dampings):
+            p = set_value(p_y, "bushings.B1.c.0", float(c))
+            fl = build_engine_model(p, "flexible")
+            rg = build_engine_model(p, "rigid")
+            for o in ("force", "accel"):
+                out[o][i, j] = max_rel_diff(frf(fl.system, f_hz, o), frf(rg.system, f_hz, o),
+                                            f_hz, band)[0]
+    return out
+
+
+def pole_zero_cancellation(sys, f_min=0.0):
+    """Poles above ``f_min`` (Hz) and the relative distance to their nearest zero (Remark 4)."""
+    p, d = pole_zero_distance(sys)
+    sel = np.abs(p) / (2 * np.pi) >= f_min
+    return p[sel], d[sel]
+
+
+def modal_hsv(mf):
+    """Hankel singular values of a :class:`ModalForm` (without D), descending.
+
+    The Gramians are solved in the modal coordinates, where they are well scaled (eq. (25)),
+    and ``gamma_i = sqrt(eig(W_c W_o))``. Unlike a Cholesky-based square-root method this
+    also works when some modes are nearly uncontrollable or unobservable (HSVs below
+    1e-12 of the largest), as several modes of the engine model are.
+    """
+    A, B, C = (np.asarray(x, float) for x in (mf.sys.A, mf.sys.B, mf.sys.C))
+    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    Wo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
+    return np.sort(np.sqrt(np.abs(np.linalg.eigvals(Wc @ Wo))))[::-1]
+
+
+def balanced_reduction(mf, order=8, pre_tol=1e-4, tol=1e-10):
+    """Balanced truncation of ``H_1D^ss`` (the modal form without D) to ``order`` states.
+
+    The engine model's H_1D is numerically non-minimal (modes almost orthogonal to the
+    actuator), which a square-root balancing refuses. Modes whose ``||h_r^ss||_inf`` is below
+    ``pre_tol`` of the largest are therefore removed first (a modal truncation whose error
+    is at most the sum of their norms, returned as ``pre_bound``); the rest is balanced and
+    truncated with :func:`avi_helpers.reduction.balanced_truncation`.
+
+    Returns
+    -------
+    dict
+        ``sys`` (the reduced G_D), ``error`` (``||H_1D - G_D||_inf`` against the full
+        84-state H_1D), ``bound`` (eq. (33) with the HSVs of the full H_1D from
+        :func:`modal_hsv`), ``hsv``, ``pre_bound``, ``n_pre`` (states after the first step).
+    """
+    norms = np.array([hinf_norm(mf.mode(r), tol=tol) for r in range(mf.n_modes)])
+    keep = np.flatnonzero(norms >= pre_tol * norms.max())
+    pre = mf.truncate(keep, with_d=False)
+    bt = balanced_truncation(pre, order=order, tol=tol)
+    full = mf.truncate(np.arange(mf.n_modes), with_d=False)
+    A, B, C = (np.asarray(x) for x in (full.A, full.B, full.C))
+    Ar, Br, Cr = (np.asarray(x) for x in (bt.sys.A, bt.sys.B, bt.sys.C))
+    n, nr = A.shape[0], Ar.shape[0]
+    diff = control.ss(sla.block_diag(A, Ar), np.vstack([B, Br]), np.hstack([C, -Cr]), 0.0)
+    err = hinf_norm(diff, tol=tol)
+    hsv = modal_hsv(mf)
+    return {"sys": bt.sys, "error": err, "bound": 2.0 * float(hsv[order:].sum()), "hsv": hsv,
+            "pre_bound": float(norms[np.setdiff1d(np.arange(mf.n_modes), keep)].sum()),
+            "n_pre": int(pre.nstates), "error_pre": bt.error}

@@ -1,0 +1,160 @@
+"""Unit tests of the engine / torque-rod / flexible-subframe model (avi_helpers.engine)."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from avi_helpers.engine import build_engine_model, load_parameters, plain, set_value
+from avi_helpers.engine.analysis import frf
+from avi_helpers.engine.subframe import build_frame, subframe_basis
+from avi_helpers.modal import h_1, h_2
+from avi_helpers.realization import ModalForm, first_order_ss
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_parameters()
+
+
+@pytest.fixture(scope="module")
+def flex(params):
+    return build_engine_model(params, "flexible")
+
+
+@pytest.fixture(scope="module")
+def rigid(params):
+    return build_engine_model(params, "rigid")
+
+
+@pytest.fixture(scope="module")
+def fe(params):
+    return build_frame(plain(params)["subframe"])
+
+
+def test_sizes(flex, rigid):
+    assert flex.n_states == 84 and flex.n_dof == 42
+    assert rigid.n_states == 36 and rigid.n_dof == 18
+    assert [len(flex.body_dofs[b]) for b in ("engine", "torque_rod", "subframe")] == [6, 6, 30]
+
+
+def test_matrices_symmetric_and_mass_positive_definite(flex):
+    s = flex.system
+    for A in (s.M, s.C, s.K):
+        np.testing.assert_allclose(A, A.T, rtol=0, atol=1e-10 * np.abs(A).max())
+    assert np.linalg.eigvalsh(s.M).min() > 0
+    # suspended on the car body: K positive definite (no rigid-body modes left)
+    assert np.linalg.eigvalsh(s.K).min() > 0
+
+
+def test_free_subframe_has_exactly_six_rigid_body_modes(fe):
+    lam = sla.eigh(fe.K, fe.M, eigvals_only=True)
+    f = np.sqrt(np.abs(lam)) / (2 * np.pi)
+    assert np.sum(f < 1e-3 * f[6]) == 6
+    assert f[5] < 0.01 and f[6] > 50.0
+
+
+def test_craig_bampton_reproduces_full_fe_low_modes(fe):
+    """The 24 flexible modes of the Craig-Bampton basis match the full FE model's to 0.5 %."""
+    lam = sla.eigh(fe.K, fe.M, eigvals_only=True)
+    f_full = np.sqrt(lam[6:30]) / (2 * np.pi)
+    cb = subframe_basis(fe, n_flex=24, method="craig-bampton")
+    f_cb = cb.omega_flex / (2 * np.pi)
+    np.testing.assert_allclose(f_cb, f_full, rtol=5e-3)
+    assert np.all(f_cb >= f_full * (1 - 1e-9))  # Rayleigh-Ritz: upper bounds
+    # the basis is mass-orthonormal on the flexible part and mass-orthogonal to the rigid part
+    Mr = cb.Phi.T @ fe.M @ cb.Phi
+    np.testing.assert_allclose(Mr[6:, 6:], np.eye(24), atol=1e-9)
+    np.testing.assert_allclose(Mr[:6, 6:], 0, atol=1e-9)
+
+
+def test_static_equilibrium_residual_tiny(flex):
+    eq = flex.equilibrium
+    assert eq.residual < 1e-10
+    assert eq.iterations < 20
+    # the mounts carry the engine: vertical static deflection of a few millimetres
+    assert -0.02 < eq.deflections["RHS"][2] < -1e-3
+
+
+def test_tangent_stiffness_is_derivative_of_internal_force(flex):
+    asm, x0 = flex.assembly, flex.equilibrium.x
+    K, _ = asm.tangent_stiffness(x0)
+    rng = np.random.default_rng(0)
+    dx = 1e-7 * rng.standard_normal(asm.n)
+    df = asm.internal_force(x0 + dx) - asm.internal_force(x0 - dx)
+    np.testing.assert_allclose(df / 2, K @ dx, rtol=1e-5, atol=1e-9 * np.abs(K @ dx).max())
+
+
+def test_transfer_functions_equal_modal_sums(flex):
+    """First-order state space, its real modal form (sum of h_r^ss, eq. (36)) and a direct solve agree."""
+    f = np.geomspace(1, 2000, 400)
+    w = 2 * np.pi * f
+    s = flex.system
+    for out in ("force", "accel"):
+        mf = ModalForm(first_order_ss(s, out))
+        h_modal = mf.frf(w)
+        direct = []
+        for wi in w:
+            x = np.linalg.solve(s.K - wi**2 * s.M + 1j * wi * s.C, s.q)
+            direct.append(1 - (s.k + 1j * wi * s.c) * (s.q @ x) if out == "force" else -wi**2 * (s.v @ x))
+        direct = np.array(direct)
+        np.testing.assert_allclose(h_modal, direct, rtol=1e-7, atol=1e-9 * np.abs(direct).max())
+        np.testing.assert_allclose(mf.frf(w, per_mode=True).sum(axis=0) + mf.D, h_modal, rtol=1e-10,
+                                   atol=1e-12 * np.abs(h_modal).max())
+
+
+def test_light_damping_modal_sum_close_to_exact_at_low_frequency(flex):
+    """Eq. (9)'s undamped-mode sum matches the exact H_1 where damping is light (engine modes)."""
+    f = np.geomspace(0.5, 2.0, 50)
+    exact = frf(flex.system, f, "force")
+    approx = h_1(flex.system, 2 * np.pi * f)
+    np.testing.assert_allclose(np.abs(approx), np.abs(exact), rtol=0.05)
+
+
+def test_rigid_variant_is_flexible_without_flexible_modes(flex, rigid):
+    """Rigid M, C, K, q, v equal the flexible ones restricted to the 18 rigid coordinates."""
+    keep = np.arange(18)
+    for a, b in ((rigid.system.M, flex.system.M), (rigid.system.C, flex.system.C),
+                 (rigid.system.K, flex.system.K)):
+        np.testing.assert_array_equal(a, b[np.ix_(keep, keep)])
+    np.testing.assert_array_equal(rigid.system.q, flex.system.q[keep])
+    np.testing.assert_array_equal(rigid.system.v, flex.system.v[keep])
+    assert rigid.system.k == flex.system.k and rigid.system.c == flex.system.c
+    # and the subframe's rigid block carries the subframe's full mass
+    m_sf = rigid.system.M[12, 12]
+    np.testing.assert_allclose(m_sf, flex.basis.fe.mass(), rtol=1e-12)
+
+
+def test_force_output_tends_to_one_and_flexibility_matters_less_for_force(flex, rigid):
+    f = np.geomspace(20, 1000, 2000)
+    hf, hr = frf(flex.system, f, "force"), frf(rigid.system, f, "force")
+    af, ar = frf(flex.system, f, "accel"), frf(rigid.system, f, "accel")
+    d_force = np.max(np.abs(hf - hr) / np.abs(hf))
+    d_accel = np.max(np.abs(af - ar) / np.abs(af))
+    assert d_accel > 10 * d_force
+    assert np.median(np.abs(hf)) == pytest.approx(1.0, abs=0.1)
+
+
+@pytest.mark.parametrize("path, value, word", [
+    ("engine.mass", -1.0, "engine.mass"),
+    ("bushings.B1.k.0", float("nan"), "bushings.B1.k"),
+    ("bushings.RHS.c.2", -5.0, "bushings.RHS.c"),
+    ("subframe.zeta_flex", "lots", "subframe.zeta_flex"),
+    ("subframe.E", 0.0, "subframe.E"),
+    ("torque_rod.inertia_axial", 0.0, "torque_rod.inertia_axial"),
+])
+def test_bad_parameters_raise_naming_the_parameter(params, path, value, word):
+    bad = set_value(params, path, value)
+    with pytest.raises(ValueError, match=word.replace(".", r"\.")):
+        build_engine_model(bad)
+
+
+def test_unknown_parameter_path_refused(params):
+    with pytest.raises(ValueError, match="bushings.B9"):
+        set_value(params, "bushings.B9.k.0", 1.0)
+
+
+def test_off_node_bushing_refused(params):
+    pv = plain(params)
+    p = set_value(params, "subframe.attach", dict(pv["subframe"]["attach"], B1=[-0.3, 0.15, 0.0]))
+    with pytest.raises(ValueError, match="B1"):
+        build_engine_model(p)
