@@ -185,6 +185,20 @@ class ModalForm:
         self.sys = control.ss(Ab, Bm, Cm, D)
         self.D = float(D[0, 0])
         self.poles = np.array([b.pole for b in blocks])
+        self._verify(sys)
+
+    def _verify(self, original, rtol=1e-7):
+        """Check the modal realisation against the original at and around its poles."""
+        wc = np.unique(np.concatenate([np.abs(self.poles), np.abs(self.poles) * 1.01,
+                                       [0.0, 10 * np.abs(self.poles).max()]]))
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (original.A, original.B, original.C,
+                                                            original.D))
+        eye = np.eye(A.shape[0])
+        ref = np.array([(C @ np.linalg.solve(1j * wi * eye - A, B))[0, 0] for wi in wc]) + D[0, 0]
+        err = np.abs(self.frf(wc) - ref).max() / max(np.abs(ref).max(), np.finfo(float).tiny)
+        if not err < rtol:
+            raise RuntimeError(f"modal realisation does not reproduce the system (relative "
+                               f"error {err:.2e} > {rtol:g}); A is too ill-conditioned")
 
     @property
     def n_modes(self):
