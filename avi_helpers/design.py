@@ -282,21 +282,33 @@ def balanced_minimal(sys, rtol=1e-9):
     return _ss(Ti @ A @ T, Ti @ B, C @ T, D)
 
 
-def design_model(force_rigid, order=8, minimal_tol=1e-10):
-    """The design model ``G = 1 + G_D`` of Sec. 4: balanced truncation of the rigid-subframe
-    total-force model to ``order`` states (the feedthrough, 1, is kept exactly).
+def design_model(plant, order=8, pre_tol=1e-4):
+    """The design model ``G = 1 + G_D`` of Sec. 4: ``G_D`` is the balanced truncation to
+    ``order`` states of the dynamic part ``H_1D^ss`` of a total-force model (the
+    rigid-subframe model for the paper's design; the flexible one for the Sec. 3.4 variant);
+    the feedthrough is kept exactly.
 
-    Modes that the actuator cannot excite or the force output cannot see (by symmetry, say)
-    make the 36-state model non-minimal; they are removed first by a balanced truncation of
-    the Hankel singular values below ``minimal_tol`` times the largest (which changes the
-    transfer function by at most twice their sum, reported in the notebook), so that the
-    8 states kept are the same as those of a direct balanced truncation.
+    The engine model's ``H_1D`` is numerically non-minimal (modes nearly orthogonal to the
+    actuator); the reduction is therefore that of
+    :func:`avi_helpers.engine.analysis.balanced_reduction` (modes with negligible norm removed
+    first, in modal coordinates, then balanced truncation), the same one notebook 03 uses.
 
-    Returns the :class:`~avi_helpers.reduction.BalancedTruncation` (``.sys`` is ``G``) and
-    the order of the minimal realisation.
+    Returns
+    -------
+    G : control.StateSpace
+        The design model.
+    info : dict
+        The reduction's record (``error`` = ``||plant - G||_inf``, ``bound``, ``hsv``,
+        ``n_pre``, ``pre_bound``).
     """
-    Gm = balanced_minimal(_as_ss(force_rigid, "force_rigid"), rtol=minimal_tol)
-    return balanced_truncation(Gm, order=order), Gm.nstates
+    from .engine.analysis import balanced_reduction
+    from .realization import ModalForm
+
+    plant = _as_ss(plant, "plant")
+    info = balanced_reduction(ModalForm(plant), order=order, pre_tol=pre_tol)
+    A, B, C, _ = _mats(info["sys"])
+    G = _ss(A, B, C, _mats(plant)[3])
+    return G, info
 
 
 # ----------------------------------------------------------------------------------------------
@@ -983,14 +995,15 @@ class Design:
         return self.reduced.F if self.reduced is not None else self.result.F
 
 
-def mixed_sensitivity_design(G, params, reduced_order=None, **synth_kw):
+def mixed_sensitivity_design(G, params, reduced_order=None, strict=True, **synth_kw):
     """Weights from ``params``, the generalized plant, the verified synthesis and, if
     ``reduced_order`` is given, the reduced controller verified on the same plant.
 
     Raises
     ------
     RuntimeError
-        If the reduced controller does not stabilise the design model.
+        If ``strict`` and the reduced controller does not stabilise the design model (with
+        ``strict=False`` the design is returned and ``reduced.closed_loop_stable`` is False).
     """
     W1, W2, V = weights_from_params(G, params)
     P = generalized_plant(G, W1, W2, V)
@@ -998,7 +1011,7 @@ def mixed_sensitivity_design(G, params, reduced_order=None, **synth_kw):
     red = None
     if reduced_order is not None and reduced_order < res.order:
         red = reduce_controller(res.F, reduced_order, P)
-        if not red.closed_loop_stable:
+        if strict and not red.closed_loop_stable:
             raise RuntimeError(f"the controller reduced to order {reduced_order} does not "
                                "stabilise the design model")
     return Design(params=params, W1=W1, W2=W2, V=V, P=P, result=res, reduced=red)
