@@ -356,7 +356,7 @@ def _negate(K):
     return _ss(A, B, -C, -D)
 
 
-def _modal_split(A, C, sel):
+def _modal_split(A, sel):
     """A real similarity ``x = T [x_s; x_r]`` block-diagonalising ``A`` with the eigenvalues
     ``sel`` (and conjugates) in ``x_s``. Returns ``T, Tinv, k`` with ``k`` the size of ``x_s``."""
     n = A.shape[0]
@@ -434,7 +434,7 @@ def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states=True):
         if v_poles is None:
             v_poles = np.linalg.eigvals(Av)
             v_poles = v_poles[v_poles.imag > 0]
-        T, Tinv, k = _modal_split(Ag, Cg, v_poles)
+        T, Tinv, k = _modal_split(Ag, v_poles)
         if k != Av.shape[0]:
             raise ValueError(f"V has {Av.shape[0]} states but its poles match {k} poles of G")
         As, Cs = (Tinv @ Ag @ T)[:k, :k], (Cg @ T)[:, :k]
@@ -493,7 +493,9 @@ def check_assumptions(P, nw, nu, nz, ny, tol=1e-8):
     (A1) ``(A, B2)`` stabilisable and ``(C2, A)`` detectable (PBH test at every eigenvalue
     with non-negative real part); (A2) ``D12`` full column rank, ``D21`` full row rank;
     (A3) ``[A - jwI, B2; C1, D12]`` full column rank and (A4) ``[A - jwI, B1; C2, D21]`` full
-    row rank for all real ``w`` (tested at the imaginary-axis zeros of the two pencils).
+    row rank for all real ``w``: with (A2) these fail exactly at the imaginary-axis
+    unobservable modes of ``(A - B2 D12^+ C1, (I - D12 D12^+) C1)`` and uncontrollable modes of
+    ``(A - B1 D21^+ C2, B1 (I - D21^+ D21))``, which is what is tested.
     """
     A, B, C, D = _mats(P)
     n = A.shape[0]

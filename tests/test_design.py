@@ -245,3 +245,16 @@ def test_mixed_sensitivity_design_from_params(G):
     bad = dict(params, W1={"f_lo_hz": 30})
     with pytest.raises(ValueError, match="lacks"):
         d.mixed_sensitivity_design(G, bad)
+
+
+def test_refuses_imaginary_axis_zeros(G):
+    """(A3)/(A4): a zero on the imaginary axis of u -> z or of w -> y makes the problem ill-posed."""
+    w0 = 2 * np.pi * 50.0
+    notch_A = [[0.0, 1.0], [-w0 ** 2, -2 * 0.3 * w0]]
+    notch = d._ss(notch_A, [[0.0], [1.0]], [[0.0, -2 * 0.3 * w0]], [[1.0]])   # (s^2 + w0^2)/(...)
+    assert abs(d.freqresp(notch, np.array([w0]))[0]) < 1e-9
+    with pytest.raises(ValueError, match=r"\(A4\)"):
+        d.generalized_plant(G, W1, W2, notch, v_on_plant_states=False)
+    G_notch = d._series(G, notch)
+    with pytest.raises(ValueError, match=r"\(A3\)"):
+        d.generalized_plant(G_notch, W1, d._series(W2, notch), 1.0)
