@@ -25,10 +25,28 @@ from .assembly import Assembly, Equilibrium, RigidBody, assemble, linearise, sol
 from .bushings import make_bushing
 from .subframe import SubframeBasis, build_frame, subframe_basis
 
-__all__ = ["PARAMETERS_FILE", "load_parameters", "plain", "set_value", "EngineModel",
+__all__ = ["PARAMETERS_FILE", "TABLE1_FILE", "load_parameters", "load_table1", "plain", "set_value", "EngineModel",
            "build_engine_model", "engine_plants"]
 
 PARAMETERS_FILE = DATA_DIR / "engine_parameters.json"
+TABLE1_FILE = DATA_DIR / "table1.csv"
+
+
+def load_table1():
+    """The paper's Table 1 from ``data/table1.csv`` as a list of dicts.
+
+    Numeric columns become floats (``None`` where the paper prints "-"); ``id`` an int.
+    """
+    import csv
+    with open(TABLE1_FILE) as fh:
+        rows = list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
+    out = []
+    for r in rows:
+        d = {"id": int(r["id"]), "character": r["character"]}
+        for k in ("f0_hz", "re_hz", "im_hz", "damping_pct", "participation"):
+            d[k] = float(r[k]) if r[k].strip() else None
+        out.append(d)
+    return out
 
 
 def load_parameters(path=None):

@@ -31,13 +31,18 @@ def max_rel_diff(h_ref, h, f_hz, band=(20.0, 1000.0)):
     return float(d[i]), float(f_hz[sel][i])
 
 
-def select_dominant_modes(mf, w, n_states=8):
-    """Choose the modes of ``H_Sigma1`` (eq. (37)) by greedy modal truncation.
+def select_dominant_modes(mf, w, n_states=8, criterion="eq14", n_candidates=10):
+    """Choose the modes of ``H_Sigma1`` (eq. (37)): rank by contribution, then test conditions (14)-(15).
 
-    Starting from no modes, repeatedly add the mode whose inclusion makes
-    ``max_w |H_Sigma2(i w)|`` (the modal-truncation error of eq. (31), evaluated on the grid
-    ``w``) smallest, until the kept modes have ``n_states`` states (a complex mode has two,
-    a real pole one).
+    The modes are ranked by their individual peak contribution ``max_w |h_r^ss(i w)|``
+    (eq. (17)); among the ``n_candidates`` highest-ranked, every subset with exactly
+    ``n_states`` states (a complex mode has two, a real pole one) is tried, and the one with
+    the smallest criterion is returned. Criteria, evaluated on the grid ``w``:
+
+    ``"eq14"`` (default): ``max_w |H_Sigma2| / |1 + H_Sigma1|``, condition (14) read as a
+    relative error of ``H_1``, so that ``|H_1| ~ |1 + H_Sigma1|`` at all frequencies,
+    including low ones where ``|H_1|`` is small;
+    ``"eq31"``: ``max_w |H_Sigma2|``, the absolute modal-truncation error of eq. (31).
 
     Parameters
     ----------
@@ -47,41 +52,53 @@ def select_dominant_modes(mf, w, n_states=8):
         Frequency grid (rad/s); refine it around the resonances.
     n_states : int
         State budget of the reduced model (the paper's 8th-order model: 8).
+    criterion : {"eq14", "eq31"}
+    n_candidates : int
+        How many of the highest-ranked modes are searched.
 
     Returns
     -------
     keep : list of int
-        Zero-based mode indices, in the order they were chosen.
+        Zero-based mode indices, ascending.
     ranking : ndarray
-        All modes by decreasing ``max_w |h_r^ss|`` (the individual contribution, eq. (17)).
+        All modes by decreasing peak contribution.
+    score : float
+        The criterion of the chosen set.
     """
+    from itertools import combinations
+    if criterion not in ("eq14", "eq31"):
+        raise ValueError(f"criterion must be 'eq14' or 'eq31', got {criterion!r}")
     terms = mf.frf(w, per_mode=True)
     size = np.array([mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes)])
     total = terms.sum(axis=0)
-    keep, states = [], 0
-    while states < n_states:
-        best, best_err = None, np.inf
-        s1 = terms[keep].sum(axis=0) if keep else 0.0
-        for r in range(mf.n_modes):
-            if r in keep or states + size[r] > n_states:
-                continue
-            err = np.abs(total - s1 - terms[r]).max()
-            if err < best_err:
-                best, best_err = r, err
-        if best is None:
-            break
-        keep.append(best)
-        states += size[best]
     ranking = np.argsort(-np.abs(terms).max(axis=1))
-    return keep, ranking
+    cand = ranking[:n_candidates]
+    best, best_err = None, np.inf
+    for k in range(1, n_states + 1):
+        for sub in combinations(cand, k):
+            if size[list(sub)].sum() != n_states:
+                continue
+            s1 = terms[list(sub)].sum(axis=0)
+            s2 = np.abs(total - s1)
+            err = (s2 / np.abs(1.0 + s1)).max() if criterion == "eq14" else s2.max()
+            if err < best_err:
+                best, best_err = sorted(int(r) for r in sub), float(err)
+    if best is None:
+        raise ValueError(f"no subset of the {n_candidates} leading modes has {n_states} states")
+    return best, ranking, best_err
 
 
 def mode_direction(model, pole):
-    """How well the mode with ``pole`` is aligned with the actuator.
+    """How the mode with ``pole`` moves the actuator's attachment (Sec. 3.4, Fig. 9).
 
-    Returns ``|q^T phi| / |d_B1(phi)|``: the passive-stage extension relative to the
-    magnitude of the relative displacement across B1 (translations), 1 if the mode moves
-    B1 purely along the actuator, 0 if perpendicular to it (Sec. 3.4, Fig. 9).
+    Returns
+    -------
+    dict
+        ``"alignment"``: ``|q^T phi| / |d_B1(phi)|``, the passive-stage extension relative to
+        the relative translation across B1 (1: along the actuator, 0: perpendicular);
+        ``"b1_motion"``: ``|d_B1(phi)| / max_nodes |u_node(phi)|``, how much B1 moves
+        compared with the subframe's largest nodal translation (small for a rotation of the
+        subframe about B1); ``"factor"``: their product, ``|q^T phi| / max |u_node|``.
     """
     s = model.system
     n = s.n
@@ -89,11 +106,13 @@ def mode_direction(model, pole):
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ s.K, -Minv @ s.C]])
     lam, V = np.linalg.eig(A)
     phi = V[:n, int(np.argmin(np.abs(lam - pole)))]
-    L = model.assembly.L[model.assembly.actuator]
-    if model.kind == "rigid":
-        L = L[:, :n]
-    d = L[:3] @ phi
-    return float(abs(s.q @ phi) / np.linalg.norm(d))
+    L = model.assembly.L[model.assembly.actuator][:, :n]
+    d = np.linalg.norm(L[:3] @ phi)
+    sf = model.body_dofs["subframe"]
+    u = (model.basis.Phi[:, :len(sf)] @ phi[sf]).reshape(-1, 6)[:, :3]
+    umax = np.linalg.norm(u, axis=1).max()
+    qphi = abs(s.q @ phi)
+    return {"alignment": float(qphi / d), "b1_motion": float(d / umax), "factor": float(qphi / umax)}
 
 
 def move_actuator(params, y):

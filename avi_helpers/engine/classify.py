@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ModeEnergy", "mode_energies", "classify_modes", "mode_participation"]
+__all__ = ["ModeEnergy", "mode_energies", "classify_modes", "mode_participation",
+           "eigenmode_table", "structure_counts"]
 
 
 @dataclass
@@ -151,4 +152,47 @@ def mode_participation(mf, k, c):
         s = 1j * om
         N = alpha * (s - sig) + beta
         out[r] = abs(N / (k + s * c))
+    return out
+
+
+def eigenmode_table(model, mf):
+    """Our Table 1: one row per mode of the modal form ``mf`` (sorted by damped frequency).
+
+    Each row: ``id`` (1-based), ``f0_hz`` (``|lambda|/2pi``), ``re_hz``, ``im_hz``,
+    ``damping_pct`` (eq. (48)'s ``100 eps_r``, 100 for real poles), ``participation``
+    (:func:`mode_participation`, 1/kg), ``character`` and ``energy`` (:class:`ModeEnergy`).
+    """
+    energies = mode_energies(model, mf.poles)
+    a = mode_participation(mf, model.system.k, model.system.c)
+    rows = []
+    for r, (p, e) in enumerate(zip(mf.poles, energies)):
+        rows.append({"id": r + 1, "f0_hz": abs(p) / (2 * np.pi), "re_hz": p.real / (2 * np.pi),
+                     "im_hz": p.imag / (2 * np.pi), "damping_pct": 100 * float(mf.zeta[r]),
+                     "participation": float(a[r]), "character": e.character, "energy": e,
+                     "n_states": mf.states(r).stop - mf.states(r).start})
+    return rows
+
+
+def structure_counts(rows):
+    """Mode structure of a Table 1 style list of rows (ours or the paper's).
+
+    Returns a dict: ``engine_rb`` (natural frequencies of the E modes), ``sf_rb`` and
+    ``sf_flex`` (frequencies of subframe modes whose first label is RB, resp. GF/LF),
+    ``tr`` (frequencies), ``tr_states`` (number of first-order states of TR modes; ours
+    only, where ``n_states`` is known).
+    """
+    def f(r):
+        return r["f0_hz"] if r["f0_hz"] is not None else abs(r["re_hz"])
+    out = {"engine_rb": [], "sf_rb": [], "sf_flex": [], "tr": [], "tr_states": 0}
+    for r in rows:
+        ch = r["character"]
+        if ch.startswith("(E;"):
+            out["engine_rb"].append(f(r))
+        elif ch.startswith("(TR;"):
+            out["tr"].append(f(r))
+            out["tr_states"] += r.get("n_states", 2 if r["im_hz"] else 1)
+        elif ch.startswith("(SF;RB)"):
+            out["sf_rb"].append(f(r))
+        else:
+            out["sf_flex"].append(f(r))
     return out
