@@ -390,7 +390,12 @@ def _modal_split(A, sel):
     return T, Tinv, k
 
 
-def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states=True):
+def _poles_are_plant_poles(Ag, Av):
+    lam, mu = np.linalg.eigvals(Ag), np.linalg.eigvals(Av)
+    return bool(lam.size and all(np.min(np.abs(lam - q)) <= 1e-6 * max(1.0, abs(q)) for q in mu))
+
+
+def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states="auto"):
     """The generalized plant of eq. (41) for ``min || [W1 S V ; W2 S F V] ||_inf``.
 
     Parameters
@@ -404,10 +409,12 @@ def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states=True):
         The disturbance weight, biproper (``D21 = V(inf) != 0``).
     v_poles : array_like, optional
         The poles of ``V`` when ``V`` is not a :class:`VWeight` (upper half plane).
-    v_on_plant_states : bool
-        Realise ``y = G u + V w`` on ``G``'s own states when the poles of ``V`` are poles of
-        ``G`` (minimal generalized plant). If False, ``V`` gets its own states: the plant is
-        then not minimal and the controller has hidden modes exactly at those poles.
+    v_on_plant_states : {"auto", True, False}
+        Realise ``y = G u + V w`` on ``G``'s own states, which needs the poles of ``V`` to be
+        poles of ``G`` (the generalized plant is then minimal). ``"auto"`` does so when they
+        are and gives ``V`` its own states otherwise; ``True`` insists (``ValueError`` if not
+        possible). With its own states and poles shared with ``G`` the plant is not minimal and
+        the controller has hidden modes exactly at those poles.
 
     Returns
     -------
@@ -429,7 +436,12 @@ def generalized_plant(G, W1, W2, V=1.0, v_poles=None, v_on_plant_states=True):
     Ag, Bg, Cg, Dg = _mats(G)
     Av, Bv, Cv, Dv = _mats(V)
     ng = Ag.shape[0]
-    on_plant = bool(v_on_plant_states and Av.shape[0] > 0)
+    if v_on_plant_states not in ("auto", True, False):
+        raise ValueError(f"v_on_plant_states must be 'auto', True or False, got {v_on_plant_states!r}")
+    if v_on_plant_states == "auto":
+        on_plant = Av.shape[0] > 0 and _poles_are_plant_poles(Ag, Av)
+    else:
+        on_plant = bool(v_on_plant_states and Av.shape[0] > 0)
     if on_plant:
         if v_poles is None:
             v_poles = np.linalg.eigvals(Av)

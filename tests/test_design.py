@@ -129,7 +129,11 @@ def test_refuses_ill_posed(G, V):
     with pytest.raises(ValueError, match="stabilisable"):
         d.generalized_plant(G_bad, W1, W2, 1.0)
     with pytest.raises(ValueError, match="not a pole of G"):
-        d.generalized_plant(G, W1, W2, d.v_weight([-1 + 30j]))
+        d.generalized_plant(G, W1, W2, d.v_weight([-1 + 30j]), v_on_plant_states=True)
+    # by default such a V simply gets its own states
+    assert not d.generalized_plant(G, W1, W2, d.v_weight([-1 + 30j])).v_on_plant_states
+    with pytest.raises(ValueError, match="v_on_plant_states"):
+        d.generalized_plant(G, W1, W2, V, v_on_plant_states="yes")
     with pytest.raises(ValueError, match="SISO"):
         d.generalized_plant(d._ss([[-1.0]], [[1.0, 1.0]], [[1.0]], [[1.0, 0.0]]), W1, W2)
 
