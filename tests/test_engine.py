@@ -158,3 +158,12 @@ def test_off_node_bushing_refused(params):
     p = set_value(params, "subframe.attach", dict(pv["subframe"]["attach"], B1=[-0.3, 0.15, 0.0]))
     with pytest.raises(ValueError, match="B1"):
         build_engine_model(p)
+
+
+def test_stored_calibration_reproduces_its_engine_modes(params, flex):
+    """The stored calibrated stiffnesses give the stored fitted engine frequencies (no silent drift)."""
+    from avi_helpers.engine.calibration import engine_mode_frequencies
+    stored = plain(params)["calibration"]["result"]["f_model_hz"]
+    np.testing.assert_allclose(engine_mode_frequencies(flex), stored, rtol=2e-3)
+    target = plain(params)["calibration"]["targets_hz"]
+    assert np.max(np.abs(np.array(stored) / np.array(target) - 1)) < 0.15
