@@ -262,3 +262,18 @@ def test_refuses_imaginary_axis_zeros(G):
     G_notch = d._series(G, notch)
     with pytest.raises(ValueError, match=r"\(A3\)"):
         d.generalized_plant(G_notch, W1, d._series(W2, notch), 1.0)
+
+
+def test_synthesis_closed_form_gamma_with_v():
+    """G = 1, constant weights and a dynamic V: the best value at each frequency is
+    |V| w1 w2 / sqrt(w1^2 + w2^2), attained everywhere by the constant F = w1^2 / w2^2, so
+    gamma_opt = ||V||_inf w1 w2 / sqrt(w1^2 + w2^2)."""
+    w1, w2 = 4.0, 1.5
+    V = d.v_weight([2 * np.pi * 7.0 * (-0.03 + 1j * np.sqrt(1 - 0.03 ** 2))], zeta_factor=3.0)
+    G = d._ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
+    P = d.generalized_plant(G, w1, w2, V)
+    assert not P.v_on_plant_states                 # G has no states to carry V
+    gamma_exact = hinf_norm(V.sys, tol=1e-12) * w1 * w2 / np.hypot(w1, w2)
+    r = d.synthesize(P, rtol=1e-5, gamma_factor=1.0)
+    assert abs(r.gamma_opt - gamma_exact) <= 2e-5 * gamma_exact
+    assert r.gamma_achieved <= r.gamma * (1 + r.norm_tol)
