@@ -158,11 +158,25 @@ def flex_rigid_sweep(params, ys, dampings, f_hz, band=(20.0, 1000.0)):
     return out
 
 
-def pole_zero_cancellation(sys, f_min=0.0):
-    """Poles above ``f_min`` (Hz) and the relative distance to their nearest zero (Remark 4)."""
-    p, d = pole_zero_distance(sys)
-    sel = np.abs(p) / (2 * np.pi) >= f_min
-    return p[sel], d[sel]
+def pole_zero_cancellation(sys, f_min=0.0, f_max=np.inf):
+    """How closely each pole between ``f_min`` and ``f_max`` (Hz, ``|p|/2pi``) is cancelled by a zero (Remark 4, Fig. 10).
+
+    Returns
+    -------
+    poles : ndarray
+        Poles with ``Im >= 0`` in the range, sorted by ``Im``.
+    rel : ndarray
+        ``min_z |p - z| / |p|``.
+    in_bandwidth : ndarray
+        ``min_z |p - z| / |Re p|``: the distance in units of the pole's decay rate (its
+        half-power half-bandwidth); well below 1 means the zero cancels the resonance in the
+        frequency response.
+    """
+    p, rel = pole_zero_distance(sys)
+    fp = np.abs(p) / (2 * np.pi)
+    sel = (fp >= f_min) & (fp <= f_max)
+    p, rel = p[sel], rel[sel]
+    return p, rel, rel * np.abs(p) / np.abs(p.real)
 
 
 def modal_hsv(mf):
