@@ -167,3 +167,26 @@ def test_stored_calibration_reproduces_its_engine_modes(params, flex):
     np.testing.assert_allclose(engine_mode_frequencies(flex), stored, rtol=2e-3)
     target = plain(params)["calibration"]["targets_hz"]
     assert np.max(np.abs(np.array(stored) / np.array(target) - 1)) < 0.15
+
+
+def test_dominant_mode_selection_is_best_among_candidates(flex):
+    """The selected set's grid error equals its modal-truncation error and no candidate swap beats it."""
+    from avi_helpers.engine.analysis import select_dominant_modes
+    from avi_helpers.reduction import modal_truncation
+    mf = ModalForm(first_order_ss(flex.system, "force"))
+    f = np.unique(np.concatenate([np.geomspace(1, 3000, 800)] + [
+        np.linspace(0.97 * fr, 1.03 * fr, 40) for fr in mf.f_damped_hz if fr > 0.5]))
+    w = 2 * np.pi * f
+    keep, ranking, score = select_dominant_modes(mf, w, n_states=8, criterion="eq31")
+    sizes = [mf.states(r).stop - mf.states(r).start for r in keep]
+    assert sum(sizes) == 8
+    err = modal_truncation(mf, keep).error
+    assert score <= err * (1 + 1e-9) and score > 0.98 * err
+    T = mf.frf(w, per_mode=True)
+    total = T.sum(axis=0)
+    for out in keep:
+        for new in ranking[:10]:
+            if new in keep or mf.states(new).stop - mf.states(new).start != mf.states(out).stop - mf.states(out).start:
+                continue
+            trial = [r for r in keep if r != out] + [new]
+            assert np.abs(total - T[trial].sum(axis=0)).max() >= score - 1e-12

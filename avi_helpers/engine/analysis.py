@@ -14,7 +14,7 @@ from . import build_engine_model, plain, set_value
 
 __all__ = ["frf", "max_rel_diff", "select_dominant_modes", "mode_direction",
            "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation", "modal_hsv",
-           "balanced_reduction"]
+           "balanced_reduction", "dominant_sweep"]
 
 
 def frf(system, f_hz, output="force"):
@@ -223,3 +223,42 @@ def balanced_reduction(mf, order=8, pre_tol=1e-4, tol=1e-10):
     return {"sys": bt.sys, "error": err, "bound": 2.0 * float(hsv[order:].sum()), "hsv": hsv,
             "pre_bound": float(norms[np.setdiff1d(np.arange(mf.n_modes), keep)].sum()),
             "n_pre": int(pre.nstates), "error_pre": bt.error}
+
+
+def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):
+    """Dominant modes and Sec. 3.4 errors for modified parameters.
+
+    Parameters
+    ----------
+    params : dict
+        Documented parameter tree.
+    settings : list of dict
+        Each maps parameter paths (as for :func:`~avi_helpers.engine.set_value`) to values.
+    f_hz : array_like
+        Frequency grid (Hz) for the selection (refined around the model's resonances).
+    n_states, criterion
+        As for :func:`select_dominant_modes`.
+
+    Returns
+    -------
+    list of dict
+        Per setting: ``keep`` (zero-based), ``characters``, ``f_hz`` of the kept modes,
+        ``error`` (eq. (31)) and ``bound`` (eq. (38)) of the modal truncation.
+    """
+    from ..reduction import modal_truncation
+    from ..realization import ModalForm
+    from .classify import classify_modes
+    out = []
+    for st in settings:
+        p = params
+        for path, val in st.items():
+            p = set_value(p, path, val)
+        m = build_engine_model(p)
+        mf = ModalForm(first_order_ss(m.system, "force"))
+        f = np.unique(np.concatenate([np.asarray(f_hz, float), np.concatenate(
+            [np.linspace(0.95 * fr, 1.05 * fr, 60) for fr in mf.f_damped_hz if fr > 0.5])]))
+        keep, _, _ = select_dominant_modes(mf, 2 * np.pi * f, n_states, criterion)
+        mt = modal_truncation(mf, keep)
+        out.append({"keep": keep, "characters": classify_modes(m, mf.poles[keep]),
+                    "f_hz": mf.f_hz[keep].tolist(), "error": mt.error, "bound": mt.bound})
+    return out
