@@ -113,7 +113,8 @@ import scipy.sparse.linalg as spla
 
 from .modal import MechanicalSystem
 
-__all__ = ["ModelFileError", "LoadedModel", "load_model", "save_model", "save_system",
+__all__ = ["ModelFileError", "LoadedModel", "load_model", "model_plants", "save_model",
+           "save_system",
            "REQUIRED_NAMES", "OPTIONAL_NAMES", "DEFAULT_N_MODES"]
 
 #: Names every model file must provide.
@@ -130,6 +131,7 @@ _RIGID_RTOL = 1e-12       # zero-frequency threshold on omega^2, as in modal.und
 _SHIFT_RTOL = 1e-9        # the shift tau of the shift-invert solve, relative to lambda_max
 _ORTHO_RTOL = 1e-8        # "orthogonal to every retained mode"
 _MAX_MODES = 400          # most modes a reduction may keep
+_DAMPED_RTOL = 1e-9       # smallest damping ratio of a pole that counts as damped
 
 
 class ModelFileError(ValueError):
@@ -514,7 +516,11 @@ def _symmetric(path, name, A):
 
 def _sym_ldl(A):
     """SuperLU with a symmetric ordering and diagonal pivots: returns (lu, n_neg, n_zero) or
-    (lu, None, None) if SuperLU had to pivot off the diagonal (inertia then unknown)."""
+    (lu, None, None) if SuperLU had to pivot off the diagonal (inertia then unknown).
+
+    With ``P A P^T = L U`` and no pivoting, ``U = D L^T`` and, by Sylvester's law of
+    inertia, the signs of ``diag(U)`` count the eigenvalues of ``A`` of each sign.
+    """
     lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                    options=dict(SymmetricMode=True))
     if not np.array_equal(lu.perm_r, lu.perm_c):
@@ -727,31 +733,38 @@ def _load_sparse(path, f, n_modes, f_max_hz, static_correction):
         luM, neg, zero = _sym_ldl(M)
     except RuntimeError:
         raise ModelFileError(path, "M is singular (not positive definite)", "M") from None
-    if neg is None:
-        lo = spla.eigsh(M, k=1, which="SA", return_eigenvectors=False,
-                        v0=np.ones(n), maxiter=20 * n)[0]
-        neg, zero = int(lo < 0), int(lo == 0)
+    if neg is None:          # a zero pivot forced pivoting: M is not positive definite
+        raise ModelFileError(path, "M is not positive definite (zero pivot in its LDL^T "
+                                   "factorisation)", "M")
     if neg or zero:
         raise ModelFileError(path, f"M is not positive definite: {neg + zero} eigenvalue(s) "
                                    "<= 0 (non-positive pivots of its LDL^T factorisation)", "M")
     lam_max = float(max((dK / dM).max(), np.finfo(float).tiny))   # order of lambda_max
     tau = _SHIFT_RTOL * lam_max
+    # K + tau M is positive definite iff K has no eigenvalue (of the pencil) below -tau;
+    # elimination without pivoting then meets only positive pivots, so a singular
+    # factorisation, an off-diagonal pivot or a negative pivot all mean "not PSD".
     try:
-        luK, neg, _ = _sym_ldl(K + tau * M)
+        luK, neg, zero = _sym_ldl(K + tau * M)
     except RuntimeError:
-        raise ModelFileError(path, f"K + {tau:.3g} M is singular: K is not positive "
-                                   "semi-definite", "K") from None
-    if neg:
-        raise ModelFileError(path, f"K is not positive semi-definite: (K, M) has {neg} "
-                                   f"eigenvalue(s) below {-tau:.3g}", "K")
+        neg = zero = None
+    if neg is None or neg or zero:
+        count = f"{neg + zero} eigenvalue(s)" if neg is not None else "eigenvalue(s)"
+        raise ModelFileError(path, f"K is not positive semi-definite: (K, M) has {count} "
+                                   f"at or below {-tau:.3g}", "K")
     if f_max_hz is not None:
-        try:
-            _, m, _ = _sym_ldl(K - (2 * np.pi * f_max_hz) ** 2 * M)
-        except RuntimeError:   # f_max_hz is exactly an eigenvalue
-            _, m, _ = _sym_ldl(K - (2 * np.pi * f_max_hz * (1 + 1e-9)) ** 2 * M)
+        m = None
+        for j in range(4):   # nudge the shift if it hits an eigenvalue exactly
+            try:
+                _, m, _ = _sym_ldl(K - (2 * np.pi * f_max_hz * (1 + 1e-7 * j)) ** 2 * M)
+            except RuntimeError:
+                m = None
+            if m is not None:
+                break
         if m is None:
-            raise ModelFileError(path, "cannot count the modes below f_max_hz (pivoting "
-                                       "factorisation); give n_modes instead")
+            raise ModelFileError(path, f"cannot count the modes below f_max_hz = "
+                                       f"{f_max_hz:g} Hz (singular factorisation); give "
+                                       "n_modes instead")
         _check_mode_count(path, m, f_max_hz, n)
     else:
         m = n_modes
@@ -852,6 +865,51 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
                                    f"valid: {err}") from None
     return LoadedModel(system=system, source=path, file_format=fmt, n_dof_original=n,
                        sparse=sparse_in, **rec)
+
+
+def model_plants(model, outputs=("force", "accel")):
+    """The open-loop plants of a loaded model, refused unless asymptotically stable.
+
+    Parameters
+    ----------
+    model : LoadedModel
+    outputs : sequence of {"force", "accel", "disp"}
+        Outputs of :func:`avi_helpers.realization.first_order_ss`: total transmitted force
+        (eq. (8)), acceleration (eq. (10)), displacement.
+
+    Returns
+    -------
+    dict
+        ``{output: control.StateSpace}`` from the actuator force ``u``, with ``2 n`` states.
+
+    Raises
+    ------
+    ModelFileError
+        If a plant has a pole with damping ratio below 1e-9 (an undamped or rigid-body
+        mode): the H-infinity norms, Gramians and the design of the notebooks need a
+        stable plant, and would otherwise fail deep inside slycot or return the L-inf norm.
+    """
+    from .realization import first_order_ss
+
+    if not isinstance(model, LoadedModel):
+        raise ValueError(f"expected a LoadedModel, got {type(model).__name__}")
+    plants = {}
+    for out in outputs:
+        G = first_order_ss(model.system, out)
+        lam = np.linalg.eigvals(np.asarray(G.A))
+        mag = np.abs(lam)
+        # a pole counts as damped if its damping ratio -Re/|lambda| exceeds 1e-9 (round-off
+        # scatters undamped poles to either side of the axis); poles at 0 never do
+        bad = lam.real >= -_DAMPED_RTOL * np.maximum(mag, 1e-12 * max(mag.max(), 1.0))
+        if np.any(bad):
+            raise ModelFileError(model.source, f"the {out} plant has {int(bad.sum())} "
+                                               "undamped pole(s) (damping ratio below "
+                                               f"{_DAMPED_RTOL:g}, largest real part "
+                                               f"{lam.real.max():.3g}): undamped or "
+                                               "rigid-body modes; give damping (C or zeta) "
+                                               "and support the structure")
+        plants[out] = G
+    return plants
 
 
 # ----------------------------------------------------------------------------- writing

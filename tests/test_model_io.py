@@ -245,6 +245,9 @@ def test_q_orthogonal_to_every_retained_mode(tmp_path):
     p = write_npz(tmp_path / "ortho.npz", d)
     refused(p, r"q is orthogonal to every retained mode \(the 4 modes up to .* Hz", n_modes=4)
     assert load_model(p).system.n == 10          # unreduced: all modes, nothing to refuse
+    d.update(q=v, v=q, k=1e4)                    # now the sensor sits on the stiff pair
+    refused(write_npz(tmp_path / "ortho_v.npz", d),
+            r"v is orthogonal to every retained mode .* the sensor sees none of them", n_modes=4)
 
 
 # ------------------------------------------------------------------- sparse-path checks
@@ -270,7 +273,7 @@ def test_sparse_checks(tmp_path):
     K = d["K"].tolil()
     K[5, 6] = K[6, 5] = 10 * np.sqrt(K[5, 5] * K[6, 6])
     refused(save_model(tmp_path / "sk.npz", **dict(d, K=K.tocsr())),
-            r"K is not positive semi-definite: \(K, M\) has 1 eigenvalue\(s\) below", dense_max=0)
+            r"K is not positive semi-definite: \(K, M\) has 1 eigenvalue\(s\) at or below", dense_max=0)
 
 
 def test_sparse_rigid_body(tmp_path):
@@ -439,3 +442,17 @@ def test_arguments():
         load_model(EXAMPLE_FILE, n_modes=269)
     with pytest.raises(ValueError, match="give C or zeta, not both"):
         save_model("x.npz", **small(), zeta=0.1)
+
+
+def test_model_plants(tmp_path):
+    from avi_helpers.model_io import model_plants
+
+    plants = model_plants(load_model(EXAMPLE_FILE))
+    assert set(plants) == {"force", "accel"} and plants["force"].nstates == 2 * 269
+    d = small()
+    del d["C"]                                  # undamped: poles on the imaginary axis
+    d["c"] = 0.0
+    p = save_model(tmp_path / "undamped.npz", **d)
+    with pytest.raises(ModelFileError, match=r"undamped.npz: the force plant has 60 undamped "
+                                             r"pole\(s\)"):
+        model_plants(load_model(p))
