@@ -56,6 +56,10 @@ A folder of Matrix Market files (``load_model`` is given the folder)::
 Other ``.mtx`` names and other keys of ``model.json`` are refused; other files are
 ignored. A vector given both as ``.mtx`` and in ``model.json`` is refused.
 
+Every DOF must carry mass (``M`` positive definite): condense massless DOFs (e.g. the
+rotations of a lumped-mass model) out of the model before writing the file, by static
+(Guyan) condensation in your FE code.
+
 Checks
 ------
 Every problem is refused with a :class:`ModelFileError` (a ``ValueError``) whose message
@@ -113,8 +117,8 @@ import scipy.sparse.linalg as spla
 
 from .modal import MechanicalSystem
 
-__all__ = ["ModelFileError", "LoadedModel", "load_model", "model_plants", "save_model",
-           "save_system",
+__all__ = ["ModelFileError", "LoadedModel", "load_model", "model_plants", "reduction_error",
+           "save_model", "save_system",
            "REQUIRED_NAMES", "OPTIONAL_NAMES", "DEFAULT_N_MODES"]
 
 #: Names every model file must provide.
@@ -772,7 +776,7 @@ def _load_sparse(path, f, n_modes, f_max_hz, static_correction):
     v0 = np.random.default_rng(0).standard_normal(n)      # deterministic start vector
     try:
         lam, Phi = spla.eigsh(K, k=m, M=M, sigma=-tau, OPinv=op, which="LM", v0=v0)
-    except spla.ArpackNoConvergence as err:
+    except spla.ArpackError as err:       # includes ArpackNoConvergence
         raise ModelFileError(path, f"the eigen-solver did not converge for the lowest {m} "
                                    f"modes ({err})") from None
     order = np.argsort(lam)
@@ -910,6 +914,41 @@ def model_plants(model, outputs=("force", "accel")):
                                                "and support the structure")
         plants[out] = G
     return plants
+
+
+def reduction_error(model, reference, f_hz, outputs=("force", "accel")):
+    """How much a reduction changes the exact responses: ``model`` against ``reference``.
+
+    Typically ``reference`` is the same file loaded with more modes (e.g. twice as many,
+    or unreduced if it is small): the convergence check of a modal truncation.
+
+    Parameters
+    ----------
+    model, reference : LoadedModel
+    f_hz : array_like
+        Frequencies (Hz) to compare at.
+    outputs : sequence of {"force", "accel", "disp"}
+
+    Returns
+    -------
+    dict
+        ``{output: {"max_rel": ..., "f_at_max_hz": ..., "median_rel": ...}}`` of
+        ``|H - H_ref| / |H_ref|`` over ``f_hz`` (the maximum is usually at an anti-resonance
+        of the acceleration output, where ``|H_ref|`` is small).
+    """
+    from .realization import first_order_ss, frequency_response
+
+    f_hz = np.asarray(f_hz, dtype=float)
+    w = 2 * np.pi * f_hz
+    out = {}
+    for o in outputs:
+        h = frequency_response(first_order_ss(model.system, o), w)
+        h_ref = frequency_response(first_order_ss(reference.system, o), w)
+        rel = np.abs(h - h_ref) / np.abs(h_ref)
+        i = int(np.argmax(rel))
+        out[o] = {"max_rel": float(rel[i]), "f_at_max_hz": float(f_hz[i]),
+                  "median_rel": float(np.median(rel))}
+    return out
 
 
 # ----------------------------------------------------------------------------- writing

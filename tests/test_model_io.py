@@ -456,3 +456,17 @@ def test_model_plants(tmp_path):
     with pytest.raises(ModelFileError, match=r"undamped.npz: the force plant has 60 undamped "
                                              r"pole\(s\)"):
         model_plants(load_model(p))
+
+
+def test_reduction_error_convergence():
+    """Going from 10 to 80 modes in the example's reduction shrinks its change of H_1 and
+    the median change of H_2 (the convergence is not monotone mode by mode: the plate's
+    modal terms alternate in sign)."""
+    from avi_helpers.model_io import reduction_error
+
+    full = load_model(EXAMPLE_FILE)
+    f = np.geomspace(1.0, 500.0, 600)
+    e10 = reduction_error(load_model(EXAMPLE_FILE, n_modes=10), full, f)
+    e80 = reduction_error(load_model(EXAMPLE_FILE, n_modes=80), full, f)
+    assert e80["force"]["max_rel"] < 0.5 * e10["force"]["max_rel"] < 1e-3
+    assert e80["accel"]["median_rel"] < 0.5 * e10["accel"]["median_rel"]
