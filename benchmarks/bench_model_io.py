@@ -1,7 +1,8 @@
 """Benchmark: load a large sparse model file and run the modal analysis on it.
 
-``bench_load_sparse`` writes the plate isolator of :func:`avi_helpers.structures.large_plate_isolator`
-(about 5,000 DOFs, sparse) to a temporary ``.npz`` and times, median over ``repeat`` runs:
+``bench_load_sparse`` writes the plate isolator of
+:func:`avi_helpers.structures.large_plate_isolator` (about 5,000 DOFs, sparse) to a
+temporary ``.npz`` and times, median over ``repeat`` runs:
 
 ours
     :func:`avi_helpers.model_io.load_model` (read, all checks, sparse inertia-based

@@ -117,7 +117,8 @@ def test_object_array_refused(tmp_path):
 def test_missing_K(tmp_path):
     d = small()
     del d["K"]
-    err = refused(write_npz(tmp_path / "noK.npz", d), r"K is missing \(required: M, K, q, v, k, c\)")
+    err = refused(write_npz(tmp_path / "noK.npz", d),
+                  r"K is missing \(required: M, K, q, v, k, c\)")
     assert err.array == "K"
 
 
@@ -273,7 +274,8 @@ def test_sparse_checks(tmp_path):
     K = d["K"].tolil()
     K[5, 6] = K[6, 5] = 10 * np.sqrt(K[5, 5] * K[6, 6])
     refused(save_model(tmp_path / "sk.npz", **dict(d, K=K.tocsr())),
-            r"K is not positive semi-definite: \(K, M\) has 1 eigenvalue\(s\) at or below", dense_max=0)
+            r"K is not positive semi-definite: \(K, M\) has 1 eigenvalue\(s\) at or below",
+            dense_max=0)
 
 
 def test_sparse_rigid_body(tmp_path):
