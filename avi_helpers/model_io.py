@@ -116,9 +116,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .modal import MechanicalSystem
+from .paths import REPO_ROOT
 
-__all__ = ["ModelFileError", "LoadedModel", "load_model", "model_plants", "reduction_error",
-           "save_model", "save_system",
+__all__ = ["ModelFileError", "LoadedModel", "resolve_model_path", "load_model", "model_plants",
+           "reduction_error", "save_model", "save_system",
            "REQUIRED_NAMES", "OPTIONAL_NAMES", "DEFAULT_N_MODES"]
 
 #: Names every model file must provide.
@@ -787,6 +788,17 @@ def _load_sparse(path, f, n_modes, f_max_hz, static_correction):
     arrays, rec = _reduce(path, f, lam, Phi, lam_max, luK.solve, luM.solve, static_correction)
     _no_stage_check(path, rec["n_rigid"], f)
     return arrays, rec
+
+
+def resolve_model_path(model_path):
+    """A notebook parameter ``model_path`` as a path: relative paths are taken from the
+    repository root (as :func:`avi_helpers.paths.output_dirs` does), so that a run gives the
+    same result from any working directory; ``None`` stays ``None`` (the built-in model).
+    """
+    if model_path is None:
+        return None
+    p = Path(model_path).expanduser()
+    return p if p.is_absolute() else REPO_ROOT / p
 
 
 def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, dense_max=500,

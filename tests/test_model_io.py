@@ -472,3 +472,13 @@ def test_reduction_error_convergence():
     e80 = reduction_error(load_model(EXAMPLE_FILE, n_modes=80), full, f)
     assert e80["force"]["max_rel"] < 0.5 * e10["force"]["max_rel"] < 1e-3
     assert e80["accel"]["median_rel"] < 0.5 * e10["accel"]["median_rel"]
+
+
+def test_resolve_model_path():
+    from avi_helpers.model_io import resolve_model_path
+    from avi_helpers.paths import REPO_ROOT
+
+    assert resolve_model_path(None) is None
+    assert resolve_model_path("data/examples/plate_isolator.npz") == EXAMPLE_FILE
+    assert resolve_model_path(EXAMPLE_FILE) == EXAMPLE_FILE
+    assert resolve_model_path("x.npz") == REPO_ROOT / "x.npz"
