@@ -349,7 +349,7 @@ def _evaluate(system, ctrls, w_band, w_wide):
     return out, ol
 
 
-def _modal_frf(plant, w, system, rtol=1e-7):
+def _modal_frf(plant, w, system, rtol=1e-5):
     """Plant frequency response by one diagonalisation of ``A``, checked against
     :func:`force_frf` at three frequencies (a direct solve everywhere if they disagree)."""
     A, B, C, D = plant

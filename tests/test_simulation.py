@@ -1,0 +1,135 @@
+"""Time-domain simulation, disturbance input, excitation and spectra (avi_helpers.simulation)."""
+
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from avi_helpers import robustness as rob
+from avi_helpers import simulation as sim
+from avi_helpers.design import freqresp
+from avi_helpers.engine import build_engine_model
+from avi_helpers.realization import first_order_ss
+
+
+def _ss(A, B, C, D):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return control.ss(A, B, C, D)
+
+
+@pytest.fixture(scope="module")
+def engine():
+    return build_engine_model(subframe="flexible").system
+
+
+def test_disturbance_load_by_label_and_index(engine):
+    b = sim.disturbance_load(engine, "engine.ry")
+    assert b.sum() == 1.0 and b[engine.dof_labels.index("engine.ry")] == 1.0
+    assert np.array_equal(sim.disturbance_load(engine, 2), sim.disturbance_load(engine, "engine.z"))
+    with pytest.raises(ValueError, match="unknown DOF label 'engine.q'"):
+        sim.disturbance_load(engine, "engine.q")
+    with pytest.raises(ValueError, match="out of range"):
+        sim.disturbance_load(engine, engine.n)
+
+
+def test_disturbance_plant_actuator_channel_is_the_plant(engine):
+    P = sim.disturbance_plant(engine, sim.disturbance_load(engine, "engine.ry"))
+    w = 2 * np.pi * np.geomspace(1, 2000, 30)
+    for out, name in ((0, "force"), (1, "accel")):
+        ref = freqresp(first_order_ss(engine, name), w)
+        assert np.abs(freqresp(P[out, 1], w) - ref).max() <= 1e-9 * np.abs(ref).max(), name
+    with pytest.raises(ValueError, match="load must have"):
+        sim.disturbance_plant(engine, np.ones(3))
+    with pytest.raises(ValueError, match="not all zero"):
+        sim.disturbance_plant(engine, np.zeros(engine.n))
+
+
+def test_closed_loop_disturbance_is_sensitivity_times_open_loop(engine):
+    P = sim.disturbance_plant(engine, sim.disturbance_load(engine, "engine.ry"))
+    wc = 2 * np.pi * 80.0
+    F = _ss([[-wc]], [[wc]], [[1.5]], [[0.2]])
+    G = first_order_ss(engine, "force")
+    assert rob.is_closed_loop_stable(G, F)
+    w = 2 * np.pi * np.geomspace(2, 1000, 40)
+    hol = sim.frf_matrices(sim.closed_loop_disturbance(P, None), w)
+    hcl = sim.frf_matrices(sim.closed_loop_disturbance(P, F), w)
+    s0 = rob.sensitivities(G, F, w)[0]
+    assert np.abs(hcl[0] - s0 * hol[0]).max() <= 1e-6 * np.abs(hol[0]).max()
+    # u = -F y_F, and no actuator force without control
+    assert np.abs(hcl[2] + freqresp(F, w) * hcl[0]).max() <= 1e-8 * np.abs(hcl[2]).max()
+    assert np.all(hol[2] == 0)
+
+
+def test_foh_is_exact_for_a_ramp():
+    a = 3.0
+    sys = _ss([[-a]], [[1.0]], [[1.0]], [[0.0]])
+    fs = 50.0
+    t = np.arange(101) / fs
+    y = sim.simulate(sys, t, fs)[:, 0]
+    exact = t / a - (1 - np.exp(-a * t)) / a ** 2
+    assert np.abs(y - exact).max() <= 1e-12
+
+
+def test_steady_state_sine_matches_the_frequency_response():
+    # a lightly damped 2-DOF system: steady-state amplitude and phase equal |H| and arg H
+    m1, m2, k1, k2, c1, c2 = 1.0, 0.5, 4e4, 2e4, 8.0, 4.0
+    M = np.diag([m1, m2])
+    K = np.array([[k1 + k2, -k2], [-k2, k2]])
+    C = np.array([[c1 + c2, -c2], [-c2, c2]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    B = np.vstack([np.zeros((2, 1)), np.linalg.solve(M, [[0.0], [1.0]])])
+    sys = _ss(A, B, [[1.0, 0.0, 0.0, 0.0]], [[0.0]])
+    f0, fs = 35.0, 4000.0
+    t = np.arange(int(6.0 * fs)) / fs
+    y = sim.simulate(sys, np.sin(2 * np.pi * f0 * t), fs)[:, 0]
+    h = freqresp(sys, [2 * np.pi * f0])[0]
+    tail = t > 5.0                                   # transients (time constant < 0.25 s) have died
+    ref = np.abs(h) * np.sin(2 * np.pi * f0 * t[tail] + np.angle(h))
+    assert np.abs(y[tail] - ref).max() <= 2e-3 * np.abs(h)
+
+
+def test_simulate_refuses_bad_input():
+    sys = _ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(ValueError, match="sampling rate"):
+        sim.simulate(sys, np.zeros(10), 0.0)
+    with pytest.raises(ValueError, match="one column per input"):
+        sim.simulate(sys, np.zeros((10, 2)), 10.0)
+    with pytest.raises(ValueError, match="NaN"):
+        sim.simulate(sys, np.array([0.0, np.nan, 1.0]), 10.0)
+    with pytest.raises(ValueError, match="x0"):
+        sim.simulate(sys, np.zeros(10), 10.0, x0=np.zeros(3))
+    with pytest.raises(ValueError, match="time step"):
+        sim.discretize_foh([[-1.0]], [[1.0]], -1.0)
+
+
+def test_engine_order_sweep_law():
+    sw = sim.engine_order_sweep(2000.0, 20.0, 220.0, 2.0, amplitude=10.0, f_ref=100.0, exponent=2.0,
+                                fade=0.1, tail=0.5)
+    on = ~np.isnan(sw.f_hz)
+    assert sw.t.size == int(2.0 * 2000) + 1 + int(0.5 * 2000)
+    assert sw.f_hz[on][0] == 20.0 and sw.f_hz[on][-1] == pytest.approx(220.0)
+    assert np.all(sw.d[~on] == 0) and sw.d[0] == 0.0
+    mid = (sw.t > 0.2) & (sw.t < 1.8)
+    assert np.all(np.abs(sw.d[mid]) <= 10.0 * (sw.f_hz[mid] / 100.0) ** 2 + 1e-12)
+    with pytest.raises(ValueError, match="Nyquist"):
+        sim.engine_order_sweep(300.0, 20.0, 200.0, 1.0)
+    with pytest.raises(ValueError, match="f_start"):
+        sim.engine_order_sweep(2000.0, 200.0, 20.0, 1.0)
+
+
+def test_spectrum_and_band_energy():
+    fs, n = 1000.0, 4000
+    t = np.arange(n) / fs
+    x = np.sin(2 * np.pi * 50.0 * t)
+    f, X = sim.amplitude_spectrum(x, fs)
+    assert f[np.argmax(X)] == pytest.approx(50.0)
+    # Parseval: sum x^2 / fs = 2 sum |X|^2 * df (one-sided, no DC or Nyquist content here)
+    df = f[1] - f[0]
+    assert 2 * np.sum(X ** 2) * df == pytest.approx(np.sum(x ** 2) / fs, rel=1e-9)
+    assert sim.band_energy_db(f, 0.1 * X, 40, 60, ref=X) == pytest.approx(-20.0)
+    with pytest.raises(ValueError, match="no frequency"):
+        sim.band_energy_db(f, X, 600, 700)
+    with pytest.raises(ValueError, match="1-D"):
+        sim.amplitude_spectrum(np.zeros((2, 2)), fs)
