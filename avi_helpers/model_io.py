@@ -68,9 +68,9 @@ missing or unknown arrays, non-numeric or complex data (never cast), wrong shape
 non-square or mismatched matrices, NaN or inf, asymmetric ``M``, ``K`` or ``C`` (never
 symmetrised; tolerance ``1e-9`` of the largest entry, as in ``MechanicalSystem``), ``M``
 not positive definite, ``K`` not positive semi-definite, zero ``q`` or ``v``, negative
-``k`` or ``c``, ``zeta`` outside [0, 1), both ``C`` and ``zeta``, rigid-body
-(zero-frequency) modes without a passive stage (``k = c = 0``: nothing in the model
-then describes an isolator, and the rigid-body integrators make the plant unsuitable for
+``k`` or ``c``, ``zeta`` outside [0, 1) or of the wrong length, both ``C`` and ``zeta``,
+rigid-body (zero-frequency) modes without a passive stage (``k = c = 0``: nothing in the
+model then describes an isolator, and the rigid-body integrators make the plant unsuitable for
 the norms and the design), and, for a reduced model, ``q`` or ``v`` orthogonal to every
 retained mode (the actuator, or the sensor, would see none of the analysed dynamics).
 
@@ -99,11 +99,16 @@ attachment vector, the static response ``(K + tau M)^-1 q`` to the actuator load
 a tiny shift, ``1e-9`` of the largest eigenvalue, that keeps free structures solvable),
 made mass-orthogonal to the retained modes. A Rayleigh-Ritz step keeps the retained modes
 unchanged and adds one pseudo-mode above them; with it the static response of every
-output to the actuator is that of the full model (up to the shift), and ``H_1``, ``H_2``
-are correct to second order in ``w / w_dropped`` below the dropped modes. Its damping
-comes from the projected ``C``, or from the ``zeta`` entry of the first dropped mode.
+output to the actuator is that of the full model (up to the shift), and below the
+dropped modes their contribution to ``H_1``, ``H_2`` is in error by a fraction of order
+``(w / w_dropped)^2`` instead of order 1. Its damping
+comes from the projected ``C``, or from the ``zeta`` entry of the first dropped mode (a
+scalar ``zeta`` applies to it too). The static correction removes the static error only:
+near the anti-resonances of the acceleration output the inertia of the dropped modes still
+matters, so check convergence with :func:`reduction_error` against a load with more modes.
 The feed-through ``v^T M^-1 q`` of the acceleration output is not corrected (the reduced
-one is that of the retained basis); for sensors away from the actuator it is zero in both.
+one is that of the retained basis); with a diagonal (lumped) ``M`` and a sensor on DOFs
+the actuator does not load, it is zero in both.
 """
 
 from dataclasses import dataclass, field
@@ -808,7 +813,9 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
     Parameters
     ----------
     path : str or Path
-        A ``.npz`` or ``.mat`` file, or a folder of Matrix Market files.
+        A ``.npz`` or ``.mat`` file, or a folder of Matrix Market files (or its
+        ``model.json``). Relative paths are taken from the working directory (see
+        :func:`resolve_model_path` for notebook parameters).
     n_modes : int, optional
         Reduce to the lowest ``n_modes`` modes. Default: no reduction for models of at most
         ``dense_max`` DOFs, :data:`DEFAULT_N_MODES` for larger ones.
@@ -844,6 +851,8 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
         raise ValueError(f"f_max_hz must be positive and finite, got {f_max_hz!r}")
     path = Path(path)
     where = None
+    if path.name == "model.json" and path.is_file():   # the folder's description file
+        path = path.parent
     if path.is_dir():
         fmt = "mtx"
         raw, where = _read_mtx_folder(path)
