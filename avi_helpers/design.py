@@ -282,30 +282,28 @@ def balanced_minimal(sys, rtol=1e-9):
     return _ss(Ti @ A @ T, Ti @ B, C @ T, D)
 
 
-def design_model(plant, order=8, pre_tol=1e-4):
+def design_model(plant, order=8):
     """The design model ``G = 1 + G_D`` of Sec. 4: ``G_D`` is the balanced truncation to
     ``order`` states of the dynamic part ``H_1D^ss`` of a total-force model (the
     rigid-subframe model for the paper's design; the flexible one for the Sec. 3.4 variant);
     the feedthrough is kept exactly.
 
     The engine model's ``H_1D`` is numerically non-minimal (modes nearly orthogonal to the
-    actuator); the reduction is therefore that of
-    :func:`avi_helpers.engine.analysis.balanced_reduction` (modes with negligible norm removed
-    first, in modal coordinates, then balanced truncation), the same one notebook 03 uses.
+    actuator); the reduction is that of :func:`avi_helpers.engine.analysis.balanced_reduction`
+    (square-root balanced truncation in modal coordinates), the same one notebook 03 uses.
 
     Returns
     -------
     G : control.StateSpace
         The design model.
     info : dict
-        The reduction's record (``error`` = ``||plant - G||_inf``, ``bound``, ``hsv``,
-        ``n_pre``, ``pre_bound``).
+        The reduction's record (``error`` = ``||plant - G||_inf``, ``bound``, ``hsv``).
     """
     from .engine.analysis import balanced_reduction
     from .realization import ModalForm
 
     plant = _as_ss(plant, "plant")
-    info = balanced_reduction(ModalForm(plant), order=order, pre_tol=pre_tol)
+    info = balanced_reduction(ModalForm(plant), order=order)
     A, B, C, _ = _mats(info["sys"])
     G = _ss(A, B, C, _mats(plant)[3])
     return G, info

@@ -75,8 +75,9 @@ def _sqrt_factor(W):
 
 def hankel_singular_values(sys):
     """Hankel singular values, descending: ``sqrt(eig(W_c W_o))`` computed as the singular values
-    of ``L_o^T L_c`` (real and non-negative by construction)."""
-    Wc, Wo = gramians(sys)
+    of ``L_o^T L_c`` (real and non-negative by construction), in the real modal form when
+    the system is SISO and diagonalisable (HSVs are realisation-invariant)."""
+    Wc, Wo = gramians(_well_conditioned(sys))
     return np.linalg.svd(_sqrt_factor(Wo).T @ _sqrt_factor(Wc), compute_uv=False)
 
 
@@ -152,13 +153,25 @@ def _index_set(idx, n, what):
     return np.sort(idx)
 
 
-def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10):
+def _well_conditioned(sys):
+    """The real modal form of a SISO diagonalisable system (same HSVs, far better conditioned
+    Lyapunov equations for lightly damped models with widely spread poles), else ``sys``."""
+    if sys.ninputs == 1 and sys.noutputs == 1 and sys.nstates > 0:
+        try:
+            return ModalForm(sys).sys
+        except (ValueError, RuntimeError):
+            pass
+    return sys
+
+
+def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10, rtol=1e-12):
     """Balanced truncation to ``order`` states, or eliminating a chosen set of balanced states.
 
     Parameters
     ----------
     sys : control.StateSpace
-        Stable, minimal system.
+        Stable system; it need not be minimal as long as every kept balanced state has an
+        HSV above ``rtol`` times the largest (square-root method on the kept states).
     order : int, optional
         Keep the ``order`` states with the largest HSVs (the classical procedure).
     eliminate : sequence of int, optional
@@ -167,6 +180,8 @@ def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10):
         ``eliminate``.
     tol : float
         Tolerance of the H-infinity norm used to verify the result.
+    rtol : float
+        Kept HSVs must exceed ``rtol * hsv[0]``.
 
     Returns
     -------
@@ -184,9 +199,22 @@ def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10):
         eliminate = np.arange(order, n)
     eliminated = _index_set(eliminate, n, "eliminate")
     kept = np.setdiff1d(np.arange(n), eliminated)
-    sysb, hsv, _, _ = balanced_realization(sys)
-    A, B, C, D = (np.asarray(m) for m in (sysb.A, sysb.B, sysb.C, sysb.D))
-    red = control.ss(A[np.ix_(kept, kept)], B[kept], C[:, kept], D)
+    work = _well_conditioned(sys)
+    Wc, Wo = gramians(work)
+    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Wo)
+    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    hsv = hsv[:n]
+    tiny = kept[hsv[kept] <= rtol * hsv[0]]
+    if tiny.size:
+        nmin = int(np.sum(hsv > rtol * hsv[0]))
+        raise ValueError(f"cannot keep balanced state(s) {tiny.tolist()}: their HSVs are below "
+                         f"{rtol:g} x the largest (the system is numerically of order {nmin})")
+    # square-root method on the kept states only: valid for non-minimal systems too
+    si = 1.0 / np.sqrt(hsv[kept])
+    T = Lc @ Vt[kept].T * si
+    Tinv = (U[:, kept] * si).T @ Lo.T
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
+    red = control.ss(Tinv @ A @ T, Tinv @ B, C @ T, D)
     bound = 2.0 * float(hsv[eliminated].sum())
     if not is_stable(red):
         raise RuntimeError("balanced truncation returned an unstable model (equal HSVs split "

@@ -65,12 +65,25 @@ def test_balanced_truncation_bound_eq33(kwargs):
     assert bt.sys.nstates == 4 - bt.eliminated.size
 
 
-def test_balanced_truncation_refuses_nonminimal_and_bad_sets():
+def test_balanced_truncation_of_nonminimal_system():
     g = two_dof_ss(**EQ27_READING)
-    gnm = control.append(g, control.ss([[-1.0]], [[0.0]], [[0.0]], 0.0))
-    gnm = control.ss(gnm.A, gnm.B[:, :1], gnm.C[:1], 0.0)
+    # add an uncontrollable mode: the transfer function, HSVs and reductions are unchanged
+    A = np.block([[np.asarray(g.A), np.zeros((4, 1))], [np.zeros((1, 4)), -np.ones((1, 1))]])
+    gnm = control.ss(A, np.vstack([g.B, [[0.0]]]), np.hstack([g.C, [[1.0]]]), 0.0)
+    for kw in (dict(order=2), dict(eliminate=[1, 2, 4])):
+        a = red.balanced_truncation(gnm, **kw)
+        b = red.balanced_truncation(g, **(dict(order=2) if "order" in kw else dict(eliminate=[1, 2])))
+        np.testing.assert_allclose(control.frequency_response(a.sys, W).complex.ravel(),
+                                   control.frequency_response(b.sys, W).complex.ravel(), rtol=1e-8)
+        assert a.error == pytest.approx(b.error, rel=1e-6)
+    with pytest.raises(ValueError, match="numerically of order 4"):
+        red.balanced_truncation(gnm, order=5)
     with pytest.raises(ValueError, match="not minimal"):
-        red.balanced_truncation(gnm, order=2)
+        red.balanced_realization(gnm)
+
+
+def test_balanced_truncation_refuses_bad_sets():
+    g = two_dof_ss(**EQ27_READING)
     for bad, msg in ((dict(order=5), "out of range"), (dict(order=2.0), "integer"),
                      (dict(eliminate=[4]), "out of range"), (dict(eliminate=[1, 1]), "repeated"),
                      (dict(), "exactly one"), (dict(order=2, eliminate=[1]), "exactly one")):

@@ -13,7 +13,7 @@ from ..realization import first_order_ss, frequency_response, pole_zero_distance
 from . import build_engine_model, plain, set_value
 
 __all__ = ["frf", "max_rel_diff", "select_dominant_modes", "mode_direction",
-           "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation", "modal_hsv",
+           "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
            "balanced_reduction", "dominant_sweep"]
 
 
@@ -179,50 +179,22 @@ def pole_zero_cancellation(sys, f_min=0.0, f_max=np.inf):
     return p, rel, rel * np.abs(p) / np.abs(p.real)
 
 
-def modal_hsv(mf):
-    """Hankel singular values of a :class:`ModalForm` (without D), descending.
-
-    The Gramians are solved in the modal coordinates, where they are well scaled (eq. (25)),
-    and ``gamma_i = sqrt(eig(W_c W_o))``. Unlike a Cholesky-based square-root method this
-    also works when some modes are nearly uncontrollable or unobservable (HSVs below
-    1e-12 of the largest), as several modes of the engine model are.
-    """
-    A, B, C = (np.asarray(x, float) for x in (mf.sys.A, mf.sys.B, mf.sys.C))
-    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
-    Wo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
-    return np.sort(np.sqrt(np.abs(np.linalg.eigvals(Wc @ Wo))))[::-1]
-
-
-def balanced_reduction(mf, order=8, pre_tol=1e-4, tol=1e-10):
+def balanced_reduction(mf, order=8, tol=1e-10):
     """Balanced truncation of ``H_1D^ss`` (the modal form without D) to ``order`` states.
 
     The engine model's H_1D is numerically non-minimal (modes almost orthogonal to the
-    actuator), which a square-root balancing refuses. Modes whose ``||h_r^ss||_inf`` is below
-    ``pre_tol`` of the largest are therefore removed first (a modal truncation whose error
-    is at most the sum of their norms, returned as ``pre_bound``); the rest is balanced and
-    truncated with :func:`avi_helpers.reduction.balanced_truncation`.
+    actuator have HSVs below 1e-12 of the largest); the square-root method of
+    :func:`avi_helpers.reduction.balanced_truncation` handles that, since it needs only
+    the kept HSVs to be positive.
 
     Returns
     -------
     dict
-        ``sys`` (the reduced G_D), ``error`` (``||H_1D - G_D||_inf`` against the full
-        84-state H_1D), ``bound`` (eq. (33) with the HSVs of the full H_1D from
-        :func:`modal_hsv`), ``hsv``, ``pre_bound``, ``n_pre`` (states after the first step).
+        ``sys`` (the reduced G_D), ``error`` (``||H_1D - G_D||_inf``, verified against the
+        full 84-state H_1D), ``bound`` (eq. (33)), ``hsv`` (all HSVs of H_1D, descending).
     """
-    norms = np.array([hinf_norm(mf.mode(r), tol=tol) for r in range(mf.n_modes)])
-    keep = np.flatnonzero(norms >= pre_tol * norms.max())
-    pre = mf.truncate(keep, with_d=False)
-    bt = balanced_truncation(pre, order=order, tol=tol)
-    full = mf.truncate(np.arange(mf.n_modes), with_d=False)
-    A, B, C = (np.asarray(x) for x in (full.A, full.B, full.C))
-    Ar, Br, Cr = (np.asarray(x) for x in (bt.sys.A, bt.sys.B, bt.sys.C))
-    n, nr = A.shape[0], Ar.shape[0]
-    diff = control.ss(sla.block_diag(A, Ar), np.vstack([B, Br]), np.hstack([C, -Cr]), 0.0)
-    err = hinf_norm(diff, tol=tol)
-    hsv = modal_hsv(mf)
-    return {"sys": bt.sys, "error": err, "bound": 2.0 * float(hsv[order:].sum()), "hsv": hsv,
-            "pre_bound": float(norms[np.setdiff1d(np.arange(mf.n_modes), keep)].sum()),
-            "n_pre": int(pre.nstates), "error_pre": bt.error}
+    bt = balanced_truncation(mf.truncate(np.arange(mf.n_modes), with_d=False), order=order, tol=tol)
+    return {"sys": bt.sys, "error": bt.error, "bound": bt.bound, "hsv": bt.hsv}
 
 
 def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):
