@@ -723,6 +723,55 @@ def _check_mode_count(path, m, f_max_hz, n):
                                    "f_max_hz or give n_modes")
 
 
+def _count_below(path, K, M, sigma):
+    """Number of eigenvalues of (K, M) below ``sigma`` (Sturm count by inertia)."""
+    for j in range(4):   # nudge the shift if it hits an eigenvalue exactly
+        try:
+            _, cnt, _ = _sym_ldl(K - (sigma * (1 + 1e-7 * j) + 1e-12 * j * abs(sigma)) * M)
+        except RuntimeError:
+            cnt = None
+        if cnt is not None:
+            return cnt
+    raise ModelFileError(path, f"cannot count the modes below omega^2 = {sigma:.6g} "
+                               "(singular factorisation); give n_modes instead")
+
+
+def _lowest_modes(path, K, M, luK, tau, m, keep_cluster=True):
+    """The lowest ``m`` modes by shift-invert Lanczos at ``-tau``, verified by a Sturm count.
+
+    If the count just above the highest computed eigenvalue exceeds ``m`` (ARPACK missed a
+    mode, or a repeated frequency is cut in two), the solve is repeated for all the modes
+    below it. With ``keep_cluster``, modes equal (to 1e-6) to the ``m``-th are kept too, so
+    that a repeated frequency is never split arbitrarily.
+    """
+    n = K.shape[0]
+    op = spla.LinearOperator((n, n), matvec=luK.solve, dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(n)      # deterministic start vector
+    k = m
+    for attempt in range(3):
+        ncv = None if attempt == 0 else min(n - 1, max(3 * k, k + 30))
+        try:
+            lam, Phi = spla.eigsh(K, k=k, M=M, sigma=-tau, OPinv=op, which="LM", v0=v0,
+                                  ncv=ncv)
+        except spla.ArpackError as err:       # includes ArpackNoConvergence
+            raise ModelFileError(path, f"the eigen-solver did not converge for the lowest {k} "
+                                       f"modes ({err})") from None
+        order = np.argsort(lam)
+        lam, Phi = lam[order], Phi[:, order]
+        top = lam[m - 1] + 1e-6 * abs(lam[m - 1]) + tau
+        cnt = _count_below(path, K, M, top)
+        found = int(np.count_nonzero(lam < top))
+        if cnt == found:
+            keep = found if keep_cluster and found <= min(_MAX_MODES, n - 2) else m
+            return lam[:keep], Phi[:, :keep]
+        k = cnt + 1 if cnt + 1 <= n - 2 else cnt
+        if k > min(_MAX_MODES, n - 2):
+            break
+    raise ModelFileError(path, f"the eigen-solver found {found} of the {cnt} modes below "
+                               f"{np.sqrt(max(top, 0.0)) / (2 * np.pi):.4g} Hz (Sturm count); "
+                               "the reduction cannot be trusted")
+
+
 def _load_sparse(path, f, n_modes, f_max_hz, static_correction):
     M, K = sp.csr_matrix(f["M"]), sp.csr_matrix(f["K"])
     C = f.get("C")
@@ -763,32 +812,11 @@ def _load_sparse(path, f, n_modes, f_max_hz, static_correction):
         raise ModelFileError(path, f"K is not positive semi-definite: (K, M) has {count} "
                                    f"at or below {-tau:.3g}", "K")
     if f_max_hz is not None:
-        m = None
-        for j in range(4):   # nudge the shift if it hits an eigenvalue exactly
-            try:
-                _, m, _ = _sym_ldl(K - (2 * np.pi * f_max_hz * (1 + 1e-7 * j)) ** 2 * M)
-            except RuntimeError:
-                m = None
-            if m is not None:
-                break
-        if m is None:
-            raise ModelFileError(path, f"cannot count the modes below f_max_hz = "
-                                       f"{f_max_hz:g} Hz (singular factorisation); give "
-                                       "n_modes instead")
+        m = _count_below(path, K, M, (2 * np.pi * f_max_hz) ** 2)
         _check_mode_count(path, m, f_max_hz, n)
     else:
         m = n_modes
-    op = spla.LinearOperator((n, n), matvec=luK.solve, dtype=float)
-    v0 = np.random.default_rng(0).standard_normal(n)      # deterministic start vector
-    try:
-        lam, Phi = spla.eigsh(K, k=m, M=M, sigma=-tau, OPinv=op, which="LM", v0=v0)
-    except spla.ArpackError as err:       # includes ArpackNoConvergence
-        raise ModelFileError(path, f"the eigen-solver did not converge for the lowest {m} "
-                                   f"modes ({err})") from None
-    order = np.argsort(lam)
-    lam, Phi = lam[order], Phi[:, order]
-    if f_max_hz is not None:   # guard against a mode missed at the edge
-        lam, Phi = lam[:m], Phi[:, :m]
+    lam, Phi = _lowest_modes(path, K, M, luK, tau, m, keep_cluster=f_max_hz is None)
     f = dict(f, M=M, K=K, C=C)
     arrays, rec = _reduce(path, f, lam, Phi, lam_max, luK.solve, luM.solve, static_correction)
     _no_stage_check(path, rec["n_rigid"], f)

@@ -482,3 +482,18 @@ def test_resolve_model_path():
     assert resolve_model_path("data/examples/plate_isolator.npz") == EXAMPLE_FILE
     assert resolve_model_path(EXAMPLE_FILE) == EXAMPLE_FILE
     assert resolve_model_path("x.npz") == REPO_ROOT / "x.npz"
+
+
+def test_repeated_frequency_not_split(tmp_path):
+    """A square plate has double modes; a reduction asked to cut inside a pair keeps both
+    (the Sturm count check), and every kept frequency matches dense eigh."""
+    d = plate_isolator(nx=12, ny=12, lx=0.8, ly=0.8, sparse=True, attach=(0.5, 0.5))
+    lam = sla.eigh(d["K"].toarray(), d["M"].toarray(), eigvals_only=True)
+    f_ref = np.sqrt(lam) / (2 * np.pi)
+    pairs = np.flatnonzero(np.abs(np.diff(f_ref[:30])) < 1e-6 * f_ref[1:30])
+    assert pairs.size                            # there is a double mode among the lowest
+    cut = int(pairs[0]) + 1                      # ask for the first mode of the pair only
+    lm = load_model(save_model(tmp_path / "square.npz", **d), n_modes=cut, dense_max=0)
+    assert lm.n_modes == cut + 1
+    np.testing.assert_allclose(np.sqrt(np.diag(lm.system.K)[:cut + 1]) / (2 * np.pi),
+                               f_ref[:cut + 1], rtol=1e-8)
