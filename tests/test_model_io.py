@@ -104,6 +104,15 @@ def test_corrupt_mat(tmp_path):
     refused(p, r"cannot read the file as MATLAB \.mat")
 
 
+def test_matlab_v73_refused(tmp_path):
+    # the 128-byte header of an HDF5-based MATLAB file (version 0x0200)
+    header = b"MATLAB 7.3 MAT-file, HDF5 schema 1.00 .".ljust(116, b" ") + b"\x00" * 8 \
+        + b"\x00\x02" + b"IM"
+    p = tmp_path / "v73.mat"
+    p.write_bytes(header + b"\x00" * 512)
+    refused(p, r"MATLAB v7.3 \(HDF5\) files are not supported; save with save\(..., '-v7'\)")
+
+
 def test_object_array_refused(tmp_path):
     d = small()
     p = tmp_path / "pickled.npz"
@@ -343,6 +352,8 @@ def test_round_trip(tmp_path, target, sparse):
     lm = load_model(save_model(tmp_path / target, **d))
     assert not lm.reduced and lm.damping == "C" and lm.sparse == sparse
     same_system(lm.system, ref)
+    if target == "folder":                       # the folder's model.json names it too
+        same_system(load_model(tmp_path / target / "model.json").system, ref)
 
 
 def test_round_trip_system_and_zeta(tmp_path):
