@@ -42,12 +42,13 @@ def chain(n, k_ends=0.0, k_stage=1.0e4, c_stage=10.0, m=1.0, kl=1.0e6):
             "k": k_stage, "c": c_stage, "zeta": 0.02}
 
 
-def refused(path, match, **kw):
-    """Load ``path``, expect a ModelFileError matching ``match`` raised from model_io itself."""
+def refused(path, match, where=None, **kw):
+    """Load ``path``, expect a ModelFileError matching ``match`` raised from model_io itself,
+    its message starting with the file at fault (``where``, default ``path``)."""
     with pytest.raises(ModelFileError, match=match) as exc:
         load_model(path, **kw)
     err = exc.value
-    assert str(err).startswith(str(path)), str(err)
+    assert str(err).startswith(str(where or path) + ": "), str(err)
     # the error is raised in model_io, not deep inside numpy / scipy, and hides no chain
     assert Path(str(exc.traceback[-1].path)).name == "model_io.py"
     assert err.__cause__ is None
@@ -312,28 +313,33 @@ def test_csr_components(tmp_path):
 def test_mtx_folder_errors(tmp_path):
     d = small()
     folder = save_model(tmp_path / "model", **d)
-    (folder / "model.json").unlink()
+    js = folder / "model.json"
+    js.unlink()
     refused(folder, r"model.json is missing")
     save_model(folder, **d)
     (folder / "X.mtx").write_text((folder / "M.mtx").read_text())
     refused(folder, r"unknown Matrix Market file\(s\) X.mtx")
     (folder / "X.mtx").unlink()
+    (folder / "K.mtx").unlink()
+    refused(folder, r"K.mtx is missing")
+    save_model(folder, **d)
     sio.mmwrite(folder / "q.mtx", d["q"][:, None])
-    with pytest.raises(ModelFileError, match=r"model.json: q is given twice"):
-        load_model(folder)
+    refused(folder, r"q is given twice, in q.mtx and in model.json", where=js)
     (folder / "q.mtx").unlink()
     sio.mmwrite(folder / "K.mtx", sp.coo_matrix(d["K"] * (1 + 1e-3j)))
-    with pytest.raises(ModelFileError, match=r"K.mtx: K is complex"):
-        load_model(folder)
+    refused(folder, r"K is complex", where=folder / "K.mtx")
+    (folder / "K.mtx").write_text("%%MatrixMarket matrix coordinate real general\n3 3 9\n1 1")
+    refused(folder, r"cannot read", where=folder / "K.mtx")
     save_model(folder, **d)
-    meta = json.loads((folder / "model.json").read_text())
+    meta = json.loads(js.read_text())
     meta["k"] = "stiff"
-    (folder / "model.json").write_text(json.dumps(meta))
-    with pytest.raises(ModelFileError, match=r"model.json: k must be a number"):
-        load_model(folder)
-    (folder / "model.json").write_text("{not json")
-    with pytest.raises(ModelFileError, match=r"model.json: cannot read the file as JSON"):
-        load_model(folder)
+    js.write_text(json.dumps(meta))
+    refused(folder, r"k must be a number or a list of numbers", where=js)
+    meta.update(k=4e4, zetta=0.02)
+    js.write_text(json.dumps(meta))
+    refused(folder, r"unknown key\(s\) zetta", where=js)
+    js.write_text("{not json")
+    refused(folder, r"cannot read the file as JSON", where=js)
 
 
 # ------------------------------------------------------------------- round trips
