@@ -25,8 +25,8 @@ about 5,000 DOFs on a fine mesh) used by the tests and the benchmark of
 
 Default parameters (SI): steel plate 1.2 m x 0.8 m x 6 mm (45 kg, first mode about 33 Hz),
 machine 40 kg, intermediate mass 8 kg, stage 1 ``k = 4e4 N/m``, ``c = 250 N s/m`` (the
-machine's suspension mode at about 5 Hz, about 10 % damped), stage 2 ``4e5 N/m``,
-``180 N s/m``.
+machine's suspension mode at 4.6 Hz, about 10 % damped), stage 2 ``4e5 N/m``,
+``180 N s/m``. The assembled example has 269 DOFs.
 """
 
 import numpy as np
