@@ -141,12 +141,13 @@ class ModalForm:
             raise ValueError("eigenvalues of A do not come in conjugate pairs")
         order = sorted(upper + real, key=lambda i: (max(lam[i].imag, 0.0) if i in upper else 0.0,
                                                     abs(lam[i])))
+        vb = np.linalg.solve(V, B).ravel()   # complex modal inputs of the eigenvectors
         cols, blocks, pos = [], [], 0
         for i in order:
             if i in upper:
                 v = V[:, i]
                 # rotate and scale so that the block's input vector is [b, 0], b = ||C_r||
-                b_c = np.linalg.solve(V, B).ravel()[i]  # complex modal input of the eigenvector
+                b_c = vb[i]
                 v = v * b_c / abs(b_c) if abs(b_c) > 0 else v
                 Tr = np.column_stack([v.real, v.imag])
                 cols.append(Tr)
