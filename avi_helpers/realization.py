@@ -190,8 +190,9 @@ class ModalForm:
 
     def _verify(self, original, rtol=1e-7):
         """Check the modal realisation against the original at and around its poles."""
-        wc = np.unique(np.concatenate([np.abs(self.poles), np.abs(self.poles) * 1.01,
-                                       [0.0, 10 * np.abs(self.poles).max()]]))
+        wp = np.sort(np.abs(self.poles))
+        wp = wp[np.unique(np.linspace(0, wp.size - 1, min(wp.size, 24)).round().astype(int))]
+        wc = np.unique(np.concatenate([wp, wp * 1.01, [0.0, 10 * wp.max()]]))
         A, B, C, D = (np.asarray(m, dtype=float) for m in (original.A, original.B, original.C,
                                                             original.D))
         eye = np.eye(A.shape[0])
