@@ -20,9 +20,14 @@ For each plant ``G0`` (the total-force output of eq. (8), 84 states) and each co
 (``u = -F y``, the sign convention of :mod:`avi_helpers.design`):
 
 * closed-loop stability from the eigenvalues of the closed-loop ``A`` matrix;
-* the sensitivity ``S0 = (1 + G0 F)^-1`` (eq. (39) for the true plant) on a grid, from a
-  direct frequency response of the mechanical model (one complex ``n x n`` solve per
-  frequency, eq. (8)): the worst in-band ``|S0|`` and the peak of ``|S0|``.
+* the sensitivity ``S0 = (1 + G0 F)^-1`` (eq. (39) for the true plant) on a grid, from one
+  diagonalisation of the plant's ``A`` checked against a direct frequency response of the
+  mechanical model (one complex ``n x n`` solve per frequency, eq. (8)): the worst in-band
+  ``|S0|`` and the peak of ``|S0|``.
+
+The last section applies the design procedure of ``data/design_spec.json`` (weight sweep and
+selection rule of Sec. 4.1, :func:`design_procedure`) to any loop, which the acceleration
+feedback study needs, with :func:`scaled` and :func:`balanced_model` to prepare its plants.
 """
 
 from dataclasses import dataclass, field
