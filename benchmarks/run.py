@@ -3,6 +3,9 @@
 Writes ``results/bench.json`` as ``{name: {"ours_s", "baseline_s", "ratio", "max_rel_err"}}``
 with medians over repeats (these machines are noisy: read the ratios, not the times).
 
+``load_5000_sparse``: load a 5,000-DOF sparse model file and run the modal analysis, against
+the same with a dense eigensolver (see ``bench_model_io.py``).
+
 ``frf_84_1e4``: frequency response of a synthetic 84-state lightly damped modal model
 (41 mode pairs from 4 to 1900 Hz plus 2 real poles, D = 1) at 1e4 frequencies, by the
 vectorised modal sum of ``ModalForm.frf`` against ``control.frequency_response``.
@@ -18,6 +21,7 @@ import numpy as np
 
 from avi_helpers.paths import output_dirs
 from avi_helpers.realization import ModalForm
+from bench_model_io import bench_load_sparse
 
 
 def synthetic_modal_model(seed=0):
@@ -63,7 +67,7 @@ def bench_frf(repeat=7):
 
 def main():
     root, _, _ = output_dirs()
-    results = {"frf_84_1e4": bench_frf()}
+    results = {"frf_84_1e4": bench_frf(), "load_5000_sparse": bench_load_sparse()}
     for name, r in results.items():
         print(f"{name}: ours {r['ours_s'] * 1e3:.2f} ms, baseline {r['baseline_s'] * 1e3:.2f} ms, "
               f"ratio {r['ratio']:.1f}x, max rel err {r['max_rel_err']:.2e} (median of {r['repeats']})")
