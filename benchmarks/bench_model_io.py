@@ -36,10 +36,11 @@ from avi_helpers.model_io import load_model, save_model
 from avi_helpers.realization import first_order_ss, frequency_response
 from avi_helpers.structures import large_plate_isolator
 
-__all__ = ["bench_load_sparse"]
+__all__ = ["bench_load_sparse", "median_time"]
 
 
-def _median_time(fn, repeat):
+def median_time(fn, repeat):
+    """Median wall time of ``repeat`` calls of ``fn`` and the last result."""
     times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -98,8 +99,8 @@ def bench_load_sparse(n_dof=5000, repeat=3, n_modes=40, n_freq=2000):
             md, h = _analyse(lm.system, w)
             return lm, md, h
 
-        ours_s, (lm, md, h_ours) = _median_time(ours, repeat)
-        base_s, (f_base, h_base) = _median_time(lambda: _dense_baseline(path, n_modes, w), repeat)
+        ours_s, (lm, md, h_ours) = median_time(ours, repeat)
+        base_s, (f_base, h_base) = median_time(lambda: _dense_baseline(path, n_modes, w), repeat)
     f_ours = np.sort(md.f0_hz)[:n_modes]
     err = float(np.max(np.abs(f_ours - f_base) / f_base))
     h1 = float(np.max(np.abs(h_ours - h_base) / np.abs(h_base)))

@@ -12,16 +12,14 @@ vectorised modal sum of ``ModalForm.frf`` against ``control.frequency_response``
 """
 
 import json
-import statistics
 import sys
-import time
 
 import control
 import numpy as np
 
 from avi_helpers.paths import output_dirs
 from avi_helpers.realization import ModalForm
-from bench_model_io import bench_load_sparse
+from bench_model_io import bench_load_sparse, median_time
 
 
 def synthetic_modal_model(seed=0):
@@ -45,21 +43,12 @@ def synthetic_modal_model(seed=0):
     return control.ss(block_diag(*blocks), np.array(b)[:, None], np.array(c)[None, :], 1.0)
 
 
-def _median_time(fn, repeat):
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def bench_frf(repeat=7):
     sys_ = synthetic_modal_model()
     mf = ModalForm(sys_)
     w = 2 * np.pi * np.geomspace(1.0, 2e3, 10_000)
-    base_s, h_base = _median_time(lambda: control.frequency_response(sys_, w).complex.ravel(), repeat)
-    ours_s, h_ours = _median_time(lambda: mf.frf(w), repeat)
+    base_s, h_base = median_time(lambda: control.frequency_response(sys_, w).complex.ravel(), repeat)
+    ours_s, h_ours = median_time(lambda: mf.frf(w), repeat)
     err = float(np.max(np.abs(h_ours - h_base) / np.abs(h_base)))
     return {"ours_s": ours_s, "baseline_s": base_s, "ratio": base_s / ours_s, "max_rel_err": err,
             "repeats": repeat}
