@@ -6,19 +6,26 @@ with medians over repeats (these machines are noisy: read the ratios, not the ti
 ``load_5000_sparse``: load a 5,000-DOF sparse model file and run the modal analysis, against
 the same with a dense eigensolver (see ``bench_model_io.py``).
 
+``monte_carlo_per_plant``: one perturbed plant of the Monte Carlo of notebook 05 (rebuild on the
+nominal subframe basis, closed-loop poles, worst in-band |S0| on 200 points), against the
+plain route (the whole engine model built again, ``control.frequency_response`` of the
+closed-loop S); ratio of the per-plant medians over the same samples.
+
 ``frf_84_1e4``: frequency response of a synthetic 84-state lightly damped modal model
 (41 mode pairs from 4 to 1900 Hz plus 2 real poles, D = 1) at 1e4 frequencies, by the
 vectorised modal sum of ``ModalForm.frf`` against ``control.frequency_response``.
 """
 
 import json
+import statistics
 import sys
+import time
 
 import control
 import numpy as np
 
 from avi_helpers.paths import output_dirs
-from avi_helpers.realization import ModalForm
+from avi_helpers.realization import ModalForm, first_order_ss
 from bench_model_io import bench_load_sparse, median_time
 
 
@@ -54,9 +61,49 @@ def bench_frf(repeat=7):
             "repeats": repeat}
 
 
+def bench_monte_carlo(n=20):
+    import json as _json
+
+    from avi_helpers import design as dsn
+    from avi_helpers import robustness as rob
+    from avi_helpers import uncertainty as unc
+    from avi_helpers.engine import engine_plants
+    from avi_helpers.paths import DATA_DIR
+
+    spec = _json.loads((DATA_DIR / "design_spec.json").read_text())
+    G, _ = dsn.design_model(engine_plants()["force_rigid"], order=spec["design_model_order"])
+    dsg = dsn.mixed_sensitivity_design(G, spec["weights_base"],
+                                       reduced_order=spec["controller_order_reduced"])
+    F = dsg.F
+    family = unc.ParametricFamily(subframe="flexible")
+    factors = unc.sample_factors(n, family.n_params, spread=0.2, seed=7)
+    band = 2 * np.pi * np.geomspace(30.0, 200.0, 200)
+    ours_t, base_t, ours_v, base_v = [], [], [], []
+    for i in range(n):
+        t0 = time.perf_counter()
+        r = unc.monte_carlo(family, {"F": F}, factors=factors[i:i + 1], n_band=200, n_wide=400)
+        ours_t.append(time.perf_counter() - t0)
+        ours_v.append(r.s_band_max_db[0, 0])
+        t0 = time.perf_counter()
+        g0 = first_order_ss(family.rebuild_exact(factors[i]), "force")
+        cl = rob.closed_loop(g0, F)
+        s = control.frequency_response(cl.S, band).complex.ravel()
+        base_v.append(20 * np.log10(np.abs(s).max()) if cl.stable else np.nan)
+        base_t.append(time.perf_counter() - t0)
+    ours_v, base_v = np.array(ours_v), np.array(base_v)
+    ok = np.isfinite(ours_v) & np.isfinite(base_v)
+    if not np.array_equal(np.isfinite(ours_v), np.isfinite(base_v)):
+        raise RuntimeError("the two routes disagree on closed-loop stability")
+    err = float(np.max(np.abs(10 ** ((ours_v[ok] - base_v[ok]) / 20) - 1)))
+    ours_s, base_s = statistics.median(ours_t), statistics.median(base_t)
+    return {"ours_s": ours_s, "baseline_s": base_s, "ratio": base_s / ours_s, "max_rel_err": err,
+            "repeats": n, "per_500_plants_s": 500 * ours_s}
+
+
 def main():
     root, _, _ = output_dirs()
-    results = {"frf_84_1e4": bench_frf(), "load_5000_sparse": bench_load_sparse()}
+    results = {"frf_84_1e4": bench_frf(), "load_5000_sparse": bench_load_sparse(),
+               "monte_carlo_per_plant": bench_monte_carlo()}
     for name, r in results.items():
         print(f"{name}: ours {r['ours_s'] * 1e3:.2f} ms, baseline {r['baseline_s'] * 1e3:.2f} ms, "
               f"ratio {r['ratio']:.1f}x, max rel err {r['max_rel_err']:.2e} (median of {r['repeats']})")
