@@ -86,7 +86,8 @@ def frequency_response(sys, w):
     if A.shape[0] == 0:
         return np.full(w.shape, D[0, 0], dtype=complex)
     lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e10:
+    # the modal sum loses about cond(V) * eps relative: use it only when V is well conditioned
+    if np.linalg.cond(V) < 1e6:
         cv = (C @ V).ravel()
         vb = np.linalg.solve(V, B).ravel()
         return (cv * vb) @ (1.0 / (s[None, :] - lam[:, None])) + D[0, 0]
