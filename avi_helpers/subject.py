@@ -1,0 +1,135 @@
+"""The structure a notebook analyses: the built-in engine model or a user's model file.
+
+Notebooks 03 and 04 take a ``model_path`` parameter. With ``None`` they analyse the engine
+suspension of :mod:`avi_helpers.engine` (the paper's application); with a path they load the
+user's model file with :func:`avi_helpers.model_io.load_model` and run the same generic
+analysis and design procedure on it. :func:`load_subject` makes that choice once and returns
+everything the notebook cells need as a :class:`Subject`.
+
+The engine has two variants, a flexible and a rigid subframe; the paper designs on the rigid
+one (abstract, Sec. 4.2). A user's model has a single variant: its design model is reduced
+from the full total-force model, and there is no rigid counterpart to compare with.
+"""
+
+from dataclasses import dataclass, field
+
+from .model_io import load_model, model_plants, resolve_model_path
+
+__all__ = ["Subject", "load_subject"]
+
+
+@dataclass
+class Subject:
+    """What a notebook analyses.
+
+    Attributes
+    ----------
+    name : str
+        Label for figure titles and the values' ``model`` key: ``"engine"`` for the built-in
+        model, else the model's name (the file's ``name`` entry or its stem).
+    is_engine : bool
+        True for the built-in engine model.
+    system : MechanicalSystem
+        The full system analysed: the engine with its flexible subframe, or the user's model
+        as loaded (possibly modally reduced, see ``loaded``).
+    rigid_system : MechanicalSystem or None
+        The engine's rigid-subframe variant; None for a user's model.
+    plants : dict
+        ``"force_flex"`` and ``"accel_flex"`` (``control.StateSpace`` from the actuator force
+        to the total force, eq. (8), and to the acceleration, eq. (10), of ``system``), and
+        ``"force_rigid"``, ``"accel_rigid"`` of ``rigid_system`` (None for a user's model).
+    engine_model, rigid_engine_model : EngineModel or None
+        The engine's flexible and rigid-subframe models (None for a user's model).
+    loaded : LoadedModel or None
+        The loaded model file (None for the engine).
+    design_source : control.StateSpace
+        The total-force model the design model is reduced from: the engine's rigid-subframe
+        model (as in the paper), or the full model of a user's file.
+    design_source_label : str
+        One line saying which model that is.
+    """
+
+    name: str
+    is_engine: bool
+    system: object
+    rigid_system: object
+    plants: dict
+    engine_model: object = field(default=None, repr=False)
+    rigid_engine_model: object = field(default=None, repr=False)
+    loaded: object = field(default=None, repr=False)
+    design_source: object = field(default=None, repr=False)
+    design_source_label: str = ""
+
+    @property
+    def n_states(self):
+        """First-order states of the full model, ``2 system.n``."""
+        return 2 * self.system.n
+
+    @property
+    def tag(self):
+        """Figure-title tag: ``"ours"`` for the engine (our model of the paper's), else the
+        model's name."""
+        return "ours" if self.is_engine else self.name
+
+    def describe(self):
+        """A one-line summary of the subject."""
+        if self.is_engine:
+            return (f"built-in engine model: {self.system.n} DOFs ({self.n_states} states), "
+                    f"rigid-subframe variant {self.rigid_system.n} DOFs")
+        return self.loaded.describe()
+
+
+def load_subject(model_path=None, n_modes=None, params=None, n_flex=24):
+    """The subject of notebooks 03 and 04.
+
+    Parameters
+    ----------
+    model_path : str or Path, optional
+        A model file (``.npz``, ``.mat`` or a Matrix Market folder, see
+        :mod:`avi_helpers.model_io`); relative paths are taken from the repository root
+        (:func:`~avi_helpers.model_io.resolve_model_path`). None: the built-in engine model.
+    n_modes : int, optional
+        Modes kept when loading a model file (None: the loader's default: no reduction up
+        to 500 DOFs, 40 modes above). Ignored for the engine.
+    params : dict, optional
+        The engine's documented parameter tree (default: ``data/engine_parameters.json``).
+        Ignored for a model file.
+    n_flex : int
+        Flexible subframe modes of the engine model. Ignored for a model file.
+
+    Returns
+    -------
+    Subject
+
+    Raises
+    ------
+    ModelFileError
+        If the file cannot be used, or its plants are not asymptotically stable (the
+        loader's and :func:`~avi_helpers.model_io.model_plants`' messages, naming the file).
+    """
+    from .realization import first_order_ss
+
+    path = resolve_model_path(model_path)
+    if path is None:
+        from .engine import build_engine_model
+        flex = build_engine_model(params, "flexible", n_flex=n_flex)
+        rigid = build_engine_model(params, "rigid", n_flex=n_flex)
+        plants = {"force_flex": first_order_ss(flex.system, "force"),
+                  "force_rigid": first_order_ss(rigid.system, "force"),
+                  "accel_flex": first_order_ss(flex.system, "accel"),
+                  "accel_rigid": first_order_ss(rigid.system, "accel")}
+        return Subject(name="engine", is_engine=True, system=flex.system,
+                       rigid_system=rigid.system, plants=plants, engine_model=flex,
+                       rigid_engine_model=rigid, design_source=plants["force_rigid"],
+                       design_source_label="the rigid-subframe total-force model "
+                                           f"({plants['force_rigid'].nstates} states), as in "
+                                           "the paper")
+    loaded = load_model(path, n_modes=n_modes)
+    pl = model_plants(loaded)
+    plants = {"force_flex": pl["force"], "accel_flex": pl["accel"],
+              "force_rigid": None, "accel_rigid": None}
+    return Subject(name=loaded.name, is_engine=False, system=loaded.system, rigid_system=None,
+                   plants=plants, loaded=loaded, design_source=pl["force"],
+                   design_source_label=f"the full total-force model of {loaded.name} "
+                                       f"({pl['force'].nstates} states): a model file has no "
+                                       "rigid counterpart")

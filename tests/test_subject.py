@@ -1,0 +1,55 @@
+"""The subject of notebooks 03 and 04: the built-in engine model or a user's model file."""
+
+import numpy as np
+import pytest
+
+from avi_helpers.engine import engine_plants
+from avi_helpers.model_io import ModelFileError, load_model, model_plants
+from avi_helpers.structures import EXAMPLE_FILE
+from avi_helpers.subject import load_subject
+
+
+def same_ss(a, b):
+    return all(np.array_equal(np.asarray(getattr(a, m)), np.asarray(getattr(b, m)))
+               for m in ("A", "B", "C", "D"))
+
+
+def test_engine_subject_equals_engine_plants():
+    s = load_subject()
+    ref = engine_plants()
+    assert s.is_engine and s.name == "engine" and s.tag == "ours"
+    assert set(s.plants) == set(ref)
+    for key in ref:
+        assert same_ss(s.plants[key], ref[key]), key
+    assert s.design_source is s.plants["force_rigid"]
+    assert s.n_states == 84 and s.rigid_system.n == 18
+    assert s.engine_model.system is s.system and s.loaded is None
+
+
+def test_example_subject_equals_model_plants():
+    s = load_subject(EXAMPLE_FILE)
+    ref = model_plants(load_model(EXAMPLE_FILE))
+    assert not s.is_engine and s.rigid_system is None and s.engine_model is None
+    assert s.name == load_model(EXAMPLE_FILE).name and s.tag == s.name
+    assert same_ss(s.plants["force_flex"], ref["force"])
+    assert same_ss(s.plants["accel_flex"], ref["accel"])
+    assert s.plants["force_rigid"] is None and s.plants["accel_rigid"] is None
+    assert s.design_source is s.plants["force_flex"]
+    assert "no rigid counterpart" in s.design_source_label
+
+
+def test_example_subject_relative_path_and_n_modes():
+    rel = EXAMPLE_FILE.relative_to(EXAMPLE_FILE.parents[2])   # data/examples/...
+    s = load_subject(str(rel), n_modes=20)
+    assert s.loaded.reduced and s.loaded.n_modes == 20
+    assert s.plants["force_flex"].nstates == 2 * s.system.n
+
+
+def test_bad_path_gives_the_loaders_error(tmp_path):
+    missing = tmp_path / "nothing.npz"
+    with pytest.raises(ModelFileError, match="no such file or folder"):
+        load_subject(missing)
+    bad = tmp_path / "model.txt"
+    bad.write_text("M K")
+    with pytest.raises(ModelFileError, match="unknown model file type"):
+        load_subject(bad)
