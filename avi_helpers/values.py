@@ -53,10 +53,15 @@ class ValueBook:
     ----------
     notebook : str
         The notebook's stem, e.g. ``"02_truncation_pitfalls"``.
+    compare : bool
+        False when the notebook runs on a model other than the paper's (a user's model
+        file): every ``paper=`` number is then dropped, so that the comparison table does
+        not set a number of the paper's engine beside one of another structure.
     """
 
-    def __init__(self, notebook):
+    def __init__(self, notebook, compare=True):
         self.notebook = notebook
+        self.compare = bool(compare)
         self.values = {}
 
     def add(self, key, reproduced, paper=None, unit="", source="", note=""):
@@ -66,6 +71,8 @@ class ValueBook:
         """
         if key in self.values:
             raise ValueError(f"value {key!r} recorded twice")
+        if not self.compare:
+            paper = None
         self.values[key] = {"paper": _plain(paper), "reproduced": _plain(reproduced),
                             "unit": unit, "source": source, "note": note}
         return reproduced

@@ -35,6 +35,12 @@ def test_value_book_roundtrip(tmp_path):
     assert "| 99_test | `a` | 1.6 | 2 | +25.0 % |" in (tmp_path / "summary.md").read_text()
 
 
+def test_value_book_without_comparison(tmp_path):
+    vb = ValueBook("99_user", compare=False)
+    vb.add("a", 2.0, paper=1.6)
+    assert vb.values["a"]["paper"] is None and vb.rows()[0]["rel_diff"] is None
+
+
 def test_rel_diff():
     assert rel_diff(2.0, 3.0) == pytest.approx(0.5)
     assert rel_diff(None, 3.0) is None and rel_diff(0.0, 1.0) is None and rel_diff(True, 1.0) is None
