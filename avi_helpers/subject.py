@@ -13,9 +13,47 @@ from the full total-force model, and there is no rigid counterpart to compare wi
 
 from dataclasses import dataclass, field
 
+import control
+import numpy as np
+import scipy.linalg as sla
+
 from .model_io import load_model, model_plants, resolve_model_path
 
-__all__ = ["Subject", "load_subject"]
+__all__ = ["Subject", "load_subject", "scaled_ss", "exact_frf"]
+
+
+def scaled_ss(sys):
+    """The same SISO system with its states scaled by LAPACK's balancing (``gebal``).
+
+    The scaling is diagonal with powers of 2, so ``D^-1 A D``, ``D^-1 B`` and ``C D`` are
+    exact in floating point and the transfer function is unchanged. The states ``[x, x']``
+    of :func:`~avi_helpers.realization.first_order_ss` differ in size by about the highest
+    natural frequency; scaled, the eigenvectors of ``A`` are far better conditioned (for the
+    example plate model ``cond(V)`` drops from about 1.5e6 to about 1e2), so that
+    :func:`~avi_helpers.realization.frequency_response` can use its fast and accurate modal
+    sum instead of one dense solve per frequency.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if A.shape[0] == 0:
+        return sys
+    _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
+    return control.ss(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :], D)
+
+
+def exact_frf(system, f_hz, output="force"):
+    """Frequency response of a MechanicalSystem's ``output`` at ``f_hz`` (Hz), as
+    :func:`avi_helpers.engine.analysis.frf`, but on the :func:`scaled_ss` realisation."""
+    from .realization import first_order_ss, frequency_response
+    return frequency_response(scaled_ss(first_order_ss(system, output)),
+                              2 * np.pi * np.asarray(f_hz, dtype=float))
 
 
 @dataclass
@@ -38,6 +76,9 @@ class Subject:
         ``"force_flex"`` and ``"accel_flex"`` (``control.StateSpace`` from the actuator force
         to the total force, eq. (8), and to the acceleration, eq. (10), of ``system``), and
         ``"force_rigid"``, ``"accel_rigid"`` of ``rigid_system`` (None for a user's model).
+        The engine's are exactly :func:`~avi_helpers.engine.engine_plants`; a model file's
+        are those of :func:`~avi_helpers.model_io.model_plants` in the :func:`scaled_ss`
+        realisation (the same transfer functions).
     engine_model, rigid_engine_model : EngineModel or None
         The engine's flexible and rigid-subframe models (None for a user's model).
     loaded : LoadedModel or None
@@ -68,8 +109,8 @@ class Subject:
     @property
     def tag(self):
         """Figure-title tag: ``"ours"`` for the engine (our model of the paper's), else the
-        model's name."""
-        return "ours" if self.is_engine else self.name
+        model file's name (e.g. ``"plate_isolator.npz"``)."""
+        return "ours" if self.is_engine else self.loaded.source.name
 
     def describe(self):
         """A one-line summary of the subject."""
@@ -126,10 +167,10 @@ def load_subject(model_path=None, n_modes=None, params=None, n_flex=24):
                                            "the paper")
     loaded = load_model(path, n_modes=n_modes)
     pl = model_plants(loaded)
-    plants = {"force_flex": pl["force"], "accel_flex": pl["accel"],
+    plants = {"force_flex": scaled_ss(pl["force"]), "accel_flex": scaled_ss(pl["accel"]),
               "force_rigid": None, "accel_rigid": None}
     return Subject(name=loaded.name, is_engine=False, system=loaded.system, rigid_system=None,
-                   plants=plants, loaded=loaded, design_source=pl["force"],
+                   plants=plants, loaded=loaded, design_source=plants["force_flex"],
                    design_source_label=f"the full total-force model of {loaded.name} "
                                        f"({pl['force'].nstates} states): a model file has no "
                                        "rigid counterpart")

@@ -3,15 +3,24 @@
 import numpy as np
 import pytest
 
+from avi_helpers import design as dsn
 from avi_helpers.engine import engine_plants
 from avi_helpers.model_io import ModelFileError, load_model, model_plants
 from avi_helpers.structures import EXAMPLE_FILE
-from avi_helpers.subject import load_subject
+from avi_helpers.realization import first_order_ss, frequency_response
+from avi_helpers.subject import exact_frf, load_subject, scaled_ss
 
 
 def same_ss(a, b):
     return all(np.array_equal(np.asarray(getattr(a, m)), np.asarray(getattr(b, m)))
                for m in ("A", "B", "C", "D"))
+
+
+def direct_frf(system, w):
+    """Force and acceleration responses by a direct solve of the second-order equations."""
+    X = np.array([np.linalg.solve(system.K - wi**2 * system.M + 1j * wi * system.C, system.q) for wi in w])
+    qx = X @ system.q
+    return {"force": 1.0 - (system.k + 1j * w * system.c) * qx, "accel": -(w**2) * (X @ system.v)}
 
 
 def test_engine_subject_equals_engine_plants():
@@ -30,9 +39,17 @@ def test_example_subject_equals_model_plants():
     s = load_subject(EXAMPLE_FILE)
     ref = model_plants(load_model(EXAMPLE_FILE))
     assert not s.is_engine and s.rigid_system is None and s.engine_model is None
-    assert s.name == load_model(EXAMPLE_FILE).name and s.tag == s.name
-    assert same_ss(s.plants["force_flex"], ref["force"])
-    assert same_ss(s.plants["accel_flex"], ref["accel"])
+    assert s.name == load_model(EXAMPLE_FILE).name and s.tag == EXAMPLE_FILE.name
+    w = 2 * np.pi * np.geomspace(1.0, 2000.0, 200)
+    exact = direct_frf(load_model(EXAMPLE_FILE).system, w)
+    for out, theirs in (("force", ref["force"]), ("accel", ref["accel"])):
+        # the same transfer function, in the scaled realisation
+        mine = s.plants[out + "_flex"]
+        assert mine.nstates == theirs.nstates
+        assert np.allclose(np.sort_complex(np.linalg.eigvals(np.asarray(mine.A))),
+                           np.sort_complex(np.linalg.eigvals(np.asarray(theirs.A))), rtol=1e-9, atol=0)
+        for h in (dsn.freqresp(mine, w), frequency_response(mine, w)):
+            assert np.max(np.abs(h - exact[out]) / np.abs(exact[out])) < 1e-7
     assert s.plants["force_rigid"] is None and s.plants["accel_rigid"] is None
     assert s.design_source is s.plants["force_flex"]
     assert "no rigid counterpart" in s.design_source_label
@@ -53,3 +70,16 @@ def test_bad_path_gives_the_loaders_error(tmp_path):
     bad.write_text("M K")
     with pytest.raises(ModelFileError, match="unknown model file type"):
         load_subject(bad)
+
+
+def test_scaled_ss_same_response_better_conditioned():
+    sysm = load_model(EXAMPLE_FILE).system
+    G = first_order_ss(sysm, "accel")
+    Gs = scaled_ss(G)
+    cond = lambda g: np.linalg.cond(np.linalg.eig(np.asarray(g.A))[1])
+    assert cond(Gs) < 1e-3 * cond(G)
+    w = 2 * np.pi * np.geomspace(1.0, 2000.0, 200)
+    exact = direct_frf(sysm, w)["accel"]
+    hs = frequency_response(Gs, w)
+    assert np.max(np.abs(hs - exact) / np.abs(exact)) < 1e-7
+    assert np.array_equal(exact_frf(sysm, w / (2 * np.pi), "accel"), hs)
