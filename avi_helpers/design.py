@@ -92,6 +92,12 @@ def freqresp(sys, w_rad):
         raise ValueError("frequencies contain NaN or inf")
     if sys.nstates == 0:
         return np.full(w.shape, float(np.asarray(sys.D)[0, 0]), dtype=complex)
+    if sys.nstates > 64:
+        # large structural models (a user's plate, the full engine model): tb05ad reduces A to
+        # Hessenberg form at every frequency, O(n^3) each; one eigendecomposition serves all
+        # frequencies (with its own fallback when the eigenvectors are ill-conditioned)
+        from .realization import frequency_response
+        return frequency_response(sys, w.ravel()).reshape(w.shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         h = sys.horner(1j * w.ravel())

@@ -145,15 +145,30 @@ def closed_loop_disturbance(plant, F=None):
     return control.ss(Acl, Bcl, Ccl, Dcl)
 
 
-def frf_matrices(sys, w_rad):
-    """Frequency response of every output to the first input, shape ``(n_out, n_w)``
-    (one complex solve per frequency)."""
+def frf_matrices(sys, w_rad, chunk_bytes=2**26):
+    """Frequency response of every output to the first input, shape ``(n_out, n_w)``.
+
+    Sums the modal terms of one eigendecomposition of ``A`` when its eigenvectors are well
+    conditioned (the closed loops here: cond below 1e7, so about 1e-9 relative accuracy);
+    otherwise one complex solve per frequency, batched in chunks of at most ``chunk_bytes``
+    so that large models (a user's 500-state plate) do not exhaust memory.
+    """
     A, B, C, D = _mats(sys)
     w = np.asarray(w_rad, dtype=float).ravel()
     n = A.shape[0]
-    Z = 1j * w[:, None, None] * np.eye(n)[None] - A[None]
-    x = np.linalg.solve(Z, np.broadcast_to(B[:, :1].astype(complex), (w.size, n, 1)))[..., 0]
-    return (x @ C.T).T + D[:, :1]
+    b = B[:, :1].astype(complex)
+    lam, V = np.linalg.eig(A)
+    if n and np.linalg.cond(V) < 1e7:
+        vb = np.linalg.solve(V, b)[:, 0]
+        return (C @ V) @ (vb[:, None] / (1j * w[None, :] - lam[:, None])) + D[:, :1]
+    out = np.empty((C.shape[0], w.size), dtype=complex)
+    step = max(1, int(chunk_bytes // (16 * max(n, 1) ** 2)))
+    for i in range(0, w.size, step):
+        ws = w[i:i + step]
+        Z = 1j * ws[:, None, None] * np.eye(n)[None] - A[None]
+        x = np.linalg.solve(Z, np.broadcast_to(b, (ws.size, n, 1)))[..., 0]
+        out[:, i:i + step] = (x @ C.T).T + D[:, :1]
+    return out
 
 
 def discretize_foh(A, B, dt):
