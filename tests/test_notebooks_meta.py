@@ -8,7 +8,8 @@ import pytest
 from avi_helpers.paths import NOTEBOOKS_DIR
 
 NOTEBOOKS = sorted(NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
-EXPECTED = ["01_modal_theory", "02_truncation_pitfalls"]
+EXPECTED = ["01_modal_theory", "02_truncation_pitfalls", "03_engine_model", "04_controller_design",
+            "05_robustness"]
 
 
 def test_expected_notebooks_exist():
