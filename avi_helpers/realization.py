@@ -76,8 +76,9 @@ def _siso(sys, who):
 def frequency_response(sys, w):
     """Complex frequency response ``G(i w)`` of a SISO state-space system at ``w`` (rad/s).
 
-    Diagonalises ``A`` once and sums the modal terms; falls back to a solve per
-    frequency when ``A`` is (nearly) defective.
+    Balances ``A`` (diagonal scaling), diagonalises it once and sums the modal terms; falls
+    back to a solve per frequency when the eigenvectors are still ill-conditioned
+    (a nearly defective ``A``).
     """
     _siso(sys, "frequency_response")
     w = check_finite("w", np.asarray(w, dtype=float))
@@ -85,6 +86,10 @@ def frequency_response(sys, w):
     s = 1j * w
     if A.shape[0] == 0:
         return np.full(w.shape, D[0, 0], dtype=complex)
+    # diagonal balancing in powers of 2 (exact): the states [x, x'] of a structural model differ
+    # in size by about its highest natural frequency, which spoils the eigenvectors' condition
+    _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
+    A, B, C = A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :]
     lam, V = np.linalg.eig(A)
     # the modal sum loses about cond(V) * eps relative: use it only when V is well conditioned
     if np.linalg.cond(V) < 1e6:

@@ -19,7 +19,7 @@ import scipy.linalg as sla
 
 from .model_io import load_model, model_plants, resolve_model_path
 
-__all__ = ["Subject", "load_subject", "scaled_ss", "exact_frf"]
+__all__ = ["Subject", "load_subject", "scaled_ss"]
 
 
 def scaled_ss(sys):
@@ -29,9 +29,9 @@ def scaled_ss(sys):
     exact in floating point and the transfer function is unchanged. The states ``[x, x']``
     of :func:`~avi_helpers.realization.first_order_ss` differ in size by about the highest
     natural frequency; scaled, the eigenvectors of ``A`` are far better conditioned (for the
-    example plate model ``cond(V)`` drops from about 1.5e6 to about 1e2), so that
-    :func:`~avi_helpers.realization.frequency_response` can use its fast and accurate modal
-    sum instead of one dense solve per frequency.
+    example plate model ``cond(V)`` drops from about 1.5e6 to about 1e2), which helps every
+    later step that works on the realisation (modal form, synthesis, simulation);
+    :func:`~avi_helpers.realization.frequency_response` applies the same scaling itself.
 
     Parameters
     ----------
@@ -46,14 +46,6 @@ def scaled_ss(sys):
         return sys
     _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
     return control.ss(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :], D)
-
-
-def exact_frf(system, f_hz, output="force"):
-    """Frequency response of a MechanicalSystem's ``output`` at ``f_hz`` (Hz), as
-    :func:`avi_helpers.engine.analysis.frf`, but on the :func:`scaled_ss` realisation."""
-    from .realization import first_order_ss, frequency_response
-    return frequency_response(scaled_ss(first_order_ss(system, output)),
-                              2 * np.pi * np.asarray(f_hz, dtype=float))
 
 
 @dataclass

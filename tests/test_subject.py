@@ -8,7 +8,7 @@ from avi_helpers.engine import engine_plants
 from avi_helpers.model_io import ModelFileError, load_model, model_plants
 from avi_helpers.structures import EXAMPLE_FILE
 from avi_helpers.realization import first_order_ss, frequency_response
-from avi_helpers.subject import exact_frf, load_subject, scaled_ss
+from avi_helpers.subject import load_subject, scaled_ss
 
 
 def same_ss(a, b):
@@ -82,4 +82,6 @@ def test_scaled_ss_same_response_better_conditioned():
     exact = direct_frf(sysm, w)["accel"]
     hs = frequency_response(Gs, w)
     assert np.max(np.abs(hs - exact) / np.abs(exact)) < 1e-7
-    assert np.array_equal(exact_frf(sysm, w / (2 * np.pi), "accel"), hs)
+    # frequency_response balances by itself: the unscaled realisation gives the same answer
+    h = frequency_response(G, w)
+    assert np.max(np.abs(h - exact) / np.abs(exact)) < 1e-7
