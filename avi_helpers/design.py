@@ -27,8 +27,9 @@ python-control's ``mixsyn`` / ``hinfsyn`` are not used: on lightly damped plants
 gammas the returned controller does not achieve, and can return destabilising controllers.
 """
 
-from dataclasses import dataclass, field
+import copy
 import warnings
+from dataclasses import dataclass, field
 
 import control
 import numpy as np
@@ -46,6 +47,7 @@ __all__ = [
     "stable_unstable_split", "ReducedController", "reduce_controller",
     "minimal_controller", "zeros", "freqresp", "cancellation_distances", "inverse_weight",
     "pointwise_gamma_bound", "weights_from_params", "Design", "mixed_sensitivity_design",
+    "weight_sweep",
 ]
 
 
@@ -1033,3 +1035,69 @@ def mixed_sensitivity_design(G, params, reduced_order=None, strict=True, **synth
             raise RuntimeError(f"the controller reduced to order {reduced_order} does not "
                                "stabilise the design model")
     return Design(params=params, W1=W1, W2=W2, V=V, P=P, result=res, reduced=red)
+
+
+def weight_sweep(G, spec_all, f_hz, controller_order=12, base=None, synth_kw=None):
+    """The weight sweep and selection rule of ``data/design_spec.json`` on the design model ``G``.
+
+    For each point of ``spec_all["sweep"]`` (``W1.g_band`` x ``W2.g_low``) the weights are
+    ``base`` (default ``spec_all["weights_base"]``) with those two gains replaced; the
+    controller is synthesised by :func:`mixed_sensitivity_design` (verified gamma iteration)
+    and reduced to ``controller_order`` states. A design whose synthesis fails, or whose
+    reduced controller does not stabilise ``G``, is kept as a row with ``stable = False``.
+    The design chosen meets ``|S| <= spec_40.s_band_db`` over the band with the smallest
+    worst ``|S F|`` below ``spec_40.sf_low_f_hz``; if none meets the band requirement, the
+    one with the lowest worst in-band ``|S|`` is chosen and ``meets_band`` is False.
+
+    Parameters
+    ----------
+    G : control.StateSpace
+        The design model.
+    spec_all : dict
+        The parsed ``data/design_spec.json``.
+    f_hz : array_like
+        Evaluation grid (Hz) for :func:`avi_helpers.robustness.spec_metrics`.
+    controller_order : int or None
+        Order of the reduced controller (None: the full controller).
+    base : dict, optional
+        Weight parameters (the layout of ``weights_base``); ``base["V"] = None`` means V = 1.
+    synth_kw : dict, optional
+        Options of :func:`synthesize` (default: ``spec_all["synthesis"]``).
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per sweep point: ``g_band, g_low, gamma, stable`` and the metrics, or
+        ``error``), ``designs`` (``(g_band, g_low) -> Design``), ``chosen`` (its row),
+        ``design`` (the chosen :class:`Design`), ``meets_band`` (bool).
+    """
+    from .robustness import spec_metrics
+
+    spec = dict(spec_all["spec_40"], outband_hz=spec_all["evaluation"]["outband_hz"])
+    if synth_kw is None:
+        syn = spec_all["synthesis"]
+        synth_kw = dict(rtol=syn["rtol"], gamma_factor=syn["gamma_factor"], norm_tol=syn["norm_tol"])
+    base = copy.deepcopy(spec_all["weights_base"] if base is None else base)
+    rows, designs = [], {}
+    for g_band in spec_all["sweep"]["W1.g_band"]:
+        for g_low in spec_all["sweep"]["W2.g_low"]:
+            p = copy.deepcopy(base)
+            p["W1"]["g_band"], p["W2"]["g_low"] = g_band, g_low
+            try:
+                dz = mixed_sensitivity_design(G, p, reduced_order=controller_order, strict=False,
+                                              **synth_kw)
+            except (RuntimeError, ValueError) as err:
+                rows.append(dict(g_band=g_band, g_low=g_low, gamma=np.nan, stable=False,
+                                 error=str(err)))
+                continue
+            designs[(g_band, g_low)] = dz
+            rows.append(dict(g_band=g_band, g_low=g_low, gamma=dz.result.gamma,
+                             **spec_metrics(G, dz.F, f_hz, spec)))
+    ok = [r for r in rows if r["stable"]]
+    if not ok:
+        raise RuntimeError("no swept design stabilises the design model")
+    meets = [r for r in ok if r["s_band_max_db"] <= spec["s_band_db"]]
+    chosen = (min(meets, key=lambda r: r["sf_low_max_db"]) if meets
+              else min(ok, key=lambda r: r["s_band_max_db"]))
+    return dict(rows=rows, designs=designs, chosen=chosen,
+                design=designs[(chosen["g_band"], chosen["g_low"])], meets_band=bool(meets))

@@ -524,42 +524,14 @@ def design_procedure(G, spec_all, f_hz, controller_order=12, v=True):
         ``rows`` (one dict per sweep point: ``g_band, g_low, gamma, stable`` and the
         metrics), ``meets_band`` (bool).
     """
-    from . import design as dsn
-    from . import robustness as rob
+    from .design import weight_sweep
 
-    spec = dict(spec_all["spec_40"])
-    spec["outband_hz"] = spec_all["evaluation"]["outband_hz"]
-    syn = spec_all["synthesis"]
-    synth_kw = dict(rtol=syn["rtol"], gamma_factor=syn["gamma_factor"], norm_tol=syn["norm_tol"])
     base = copy.deepcopy(spec_all["weights_base"])
     if not v:
         base["V"] = None
-    sweep = spec_all["sweep"]
-    rows, designs = [], {}
-    for g_band in sweep["W1.g_band"]:
-        for g_low in sweep["W2.g_low"]:
-            p = copy.deepcopy(base)
-            p["W1"]["g_band"], p["W2"]["g_low"] = g_band, g_low
-            try:
-                dz = dsn.mixed_sensitivity_design(G, p, reduced_order=controller_order,
-                                                  strict=False, **synth_kw)
-            except (RuntimeError, ValueError) as err:
-                rows.append(dict(g_band=g_band, g_low=g_low, gamma=np.nan, stable=False,
-                                 error=str(err)))
-                continue
-            m = rob.spec_metrics(G, dz.F, f_hz, spec)
-            designs[(g_band, g_low)] = dz
-            rows.append(dict(g_band=g_band, g_low=g_low, gamma=dz.result.gamma, **m))
-    ok = [r for r in rows if r["stable"]]
-    if not ok:
-        raise RuntimeError("no swept design stabilises the design model")
-    meets = [r for r in ok if r["s_band_max_db"] <= spec["s_band_db"]]
-    if meets:
-        chosen = min(meets, key=lambda r: r["sf_low_max_db"])
-    else:
-        chosen = min(ok, key=lambda r: r["s_band_max_db"])
-    dz = designs[(chosen["g_band"], chosen["g_low"])]
-    return dict(design=dz, params=dz.params, rows=rows, chosen=chosen, meets_band=bool(meets))
+    sw = weight_sweep(G, spec_all, f_hz, controller_order=controller_order, base=base)
+    return dict(design=sw["design"], params=sw["design"].params, rows=sw["rows"],
+                chosen=sw["chosen"], meets_band=sw["meets_band"])
 
 
 def scaled(sys, gain):
