@@ -41,7 +41,7 @@ from .engine import build_engine_model, load_parameters, plain
 from .engine.assembly import assemble, linearise, solve_equilibrium
 from .engine.bushings import make_bushing
 from .modal import MechanicalSystem
-from .realization import first_order_ss
+from .realization import first_order_ss, frequency_response
 
 __all__ = ["ParameterSpec", "bushing_parameters", "sample_factors", "ParametricFamily",
            "force_frf", "closed_loop_a", "controller_matrices", "MonteCarloResult",
@@ -336,7 +336,7 @@ def _evaluate(system, ctrls, w_band, w_wide):
         warnings.simplefilter("ignore", FutureWarning)
         G = first_order_ss(system, "force")
     Ag, Bg, Cg, Dg = controller_matrices(G)
-    h = _modal_frf((Ag, Bg, Cg, Dg), np.concatenate([w_band, w_wide]), system)
+    h = _plant_frf(G, np.concatenate([w_band, w_wide]), system)
     hb, hw = h[:w_band.size], h[w_band.size:]
     out = []
     for Fm, fb, fw in ctrls:
@@ -354,33 +354,15 @@ def _evaluate(system, ctrls, w_band, w_wide):
     return out, ol
 
 
-def _modal_frf(plant, w, system, rtol=1e-5):
-    """Plant frequency response by one diagonalisation of ``A``, checked against
-    :func:`force_frf` at three frequencies (a direct solve everywhere if they disagree)."""
-    A, B, C, D = plant
-    lam, V = np.linalg.eig(A)
-    cb = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
-    h = (cb[None, :] / (1j * w[:, None] - lam[None, :])).sum(axis=1) + D
+def _plant_frf(plant, w, system, rtol=1e-5):
+    """Plant frequency response (:func:`~avi_helpers.realization.frequency_response`),
+    checked against :func:`force_frf` at three frequencies (a direct solve everywhere if
+    they disagree)."""
+    h = frequency_response(plant, w)
     idx = np.unique(np.linspace(0, w.size - 1, 3).astype(int))
     ref = force_frf(system, w[idx])
     if np.abs(h[idx] - ref).max() > rtol * max(1.0, np.abs(ref).max()):
         h = force_frf(system, w)
-    return h
-
-
-def _freqresp_ctrl(F, w):
-    A, B, C, D = controller_matrices(F)
-    if A.size == 0:
-        return np.full(w.shape, D, dtype=complex)
-    lam, V = np.linalg.eig(A)
-    cb = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
-    # the controller is fixed: check the diagonalisation against a direct solve at one point
-    s0 = 1j * w[len(w) // 2]
-    direct = (C @ np.linalg.solve(s0 * np.eye(A.shape[0]) - A, B))[0, 0] + D
-    h = (cb[None, :] / (1j * w[:, None] - lam[None, :])).sum(axis=1) + D
-    if abs(h[len(w) // 2] - direct) > 1e-8 * max(1.0, abs(direct)):
-        h = np.array([(C @ np.linalg.solve(1j * wi * np.eye(A.shape[0]) - A, B))[0, 0] + D
-                      for wi in w])
     return h
 
 
@@ -439,8 +421,8 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
     ctrls = []
     for nm in names:
         Fm = controller_matrices(controllers[nm])
-        ctrls.append((Fm, _freqresp_ctrl(controllers[nm], w_band),
-                      _freqresp_ctrl(controllers[nm], w_wide)))
+        ctrls.append((Fm, frequency_response(controllers[nm], w_band),
+                      frequency_response(controllers[nm], w_wide)))
     N, nc = factors.shape[0], len(names)
     stable = np.zeros((N, nc), bool)
     maxre, mind, sb, sp = (np.full((N, nc), np.nan) for _ in range(4))
