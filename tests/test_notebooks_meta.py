@@ -39,3 +39,17 @@ def test_notebook_conventions(path):
             assert "#" in ln, f"{path.name}: parameter without a comment: {ln!r}"
     text = json.dumps(nb)
     assert "sys.path" not in text, f"{path.name} edits sys.path"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_papermill_sees_every_parameter(path):
+    import papermill as pm
+
+    nb = json.loads(path.read_text())
+    assigned = set()
+    for ln in "".join(nb["cells"][2]["source"]).splitlines():
+        m = re.match(r"([A-Za-z_][\w, ]*?)\s*=[^=]", ln)
+        if m:
+            assigned.update(v.strip() for v in m.group(1).split(","))
+    missing = assigned - set(pm.inspect_notebook(str(path)))
+    assert not missing, f"{path.name}: papermill cannot set {sorted(missing)} (one plain assignment per line)"
