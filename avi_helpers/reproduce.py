@@ -126,6 +126,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
 
 
 def main(argv=None):
+    """Command-line entry point; returns the exit status (0 all ran, 1 a notebook failed, 2 bad options)."""
     ap = argparse.ArgumentParser(prog="python -m avi_helpers.reproduce", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-n", "--notebooks", nargs="*", help="notebooks to run (number or name)")
