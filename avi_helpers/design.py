@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg as sla
 import slycot
 
-from .realization import is_stable
+from .realization import is_stable, zeros
 from .reduction import balanced_truncation, gramians, hinf_norm
 
 __all__ = [
@@ -904,14 +904,6 @@ def reduce_controller(F, order, P=None, minimal_tol=1e-9):
     return ReducedController(F=Fr, order=Fr.nstates, n_unstable=nu_, hsv=bt.hsv,
                              bound=bt.bound, error=bt.error, closed_loop_stable=stable,
                              achieved=ach)
-
-
-def zeros(sys):
-    """Transmission zeros of a SISO state-space system (``ab08nd`` through python-control)."""
-    sys = _as_ss(sys, "system")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return np.asarray(sys.zeros(), dtype=complex)
 
 
 def cancellation_distances(F, G, max_damping=0.2, v_zeros=None, closed_loop_poles=None,

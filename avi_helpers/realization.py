@@ -12,6 +12,7 @@ faster than ``control.frequency_response`` at 1e4 points on 84 states, see ``ben
 """
 
 from dataclasses import dataclass
+import warnings
 
 import control
 import numpy as np
@@ -302,7 +303,9 @@ class ModalForm:
 def zeros(sys):
     """Transmission zeros of a SISO state-space system (slycot ``ab08nd`` via python-control)."""
     _siso(sys, "zeros")
-    return np.asarray(control.zeros(sys), dtype=complex)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(control.zeros(sys), dtype=complex)
 
 
 def pole_zero_distance(sys):
