@@ -8,7 +8,7 @@ Usage::
 
 Writes under the output folder: ``notebooks/`` (executed copies), ``html/`` (an HTML export
 of each), ``figures/``, ``values/`` (written by the notebooks themselves),
-``comparison.csv`` and ``summary.md``. Parameter names are checked against every selected
+``comparison.csv`` and ``summary.md``, ``verdicts.csv`` and ``verdicts.md`` (the ledger). Parameter names are checked against every selected
 notebook's ``parameters`` cell before anything runs; a failing notebook is reported with
 its cell and error, the others still run, and the exit status is non-zero.
 """
@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
-from .values import write_comparison
+from .values import write_comparison, write_ledger
 
 __all__ = ["find_notebooks", "parse_value", "check_parameters", "run", "main"]
 
@@ -122,6 +122,8 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             _export_html(out, root / "html" / f"{nb.stem}.html")
     rows = write_comparison(values_dir, root)
     log(f"== {len(rows)} values compared: {root / 'summary.md'}")
+    verdicts = write_ledger(values_dir, root)
+    log(f"== {len(verdicts)} verdicts on the paper: {root / 'verdicts.md'}")
     return status
 
 

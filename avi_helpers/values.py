@@ -1,9 +1,17 @@
-"""Reproduced numbers side by side with the paper's: the per-notebook values JSON and the comparison table.
+"""Reproduced numbers side by side with the paper's, and the verdict ledger on the paper's statements.
 
 Each notebook collects its key numbers in a :class:`ValueBook` and saves them as
-``values/NN_name.json`` (``{key: {"paper", "reproduced", "unit", "source", "note"}}``).
+``values/NN_name.json``::
+
+    {"notebook": "NN_name",
+     "values":   {key: {"paper", "reproduced", "unit", "source", "note"}},
+     "verdicts": {key: {"claim", "where", "status", "evidence", "reading"}}}
+
 :func:`comparison_rows` gathers every notebook's values into one table, written by the
-runner as ``comparison.csv`` and ``summary.md``.
+runner as ``comparison.csv`` and ``summary.md``; :func:`verdict_rows` gathers every verdict
+on the paper into ``verdicts.csv`` and ``verdicts.md`` (:func:`write_ledger`). A statement
+that the paper is right, misprinted, wrong or unverifiable is made only through
+:meth:`ValueBook.verdict`, so the ledger is the one place where the project judges the paper.
 """
 
 import csv
@@ -13,7 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ValueBook", "rel_diff", "comparison_rows", "write_comparison", "markdown_table"]
+__all__ = ["ValueBook", "VERDICT_STATUSES", "rel_diff", "comparison_rows", "write_comparison",
+           "markdown_table", "load_values", "verdict_rows", "verdict_table", "write_ledger"]
+
+#: The verdicts a statement of the paper can receive.
+VERDICT_STATUSES = ("confirmed", "misprint", "error", "differs on our model", "unverifiable")
 
 
 def _plain(x):
@@ -63,6 +75,7 @@ class ValueBook:
         self.notebook = notebook
         self.compare = bool(compare)
         self.values = {}
+        self.verdicts = {}
 
     def add(self, key, reproduced, paper=None, unit="", source="", note=""):
         """Record ``key``; ``paper`` is the paper's number (or ``None`` if it prints none).
@@ -77,11 +90,68 @@ class ValueBook:
                             "unit": unit, "source": source, "note": note}
         return reproduced
 
+    def verdict(self, key, claim, where, status, evidence, reading=""):
+        """Record a verdict on one statement of the paper (the verdict ledger).
+
+        Parameters
+        ----------
+        key : str
+            A stable identifier, unique within the notebook (e.g. ``"eq27_reading"``).
+        claim : str
+            What the paper states, in a sentence (quote or close paraphrase).
+        where : str
+            Where the paper states it (``"Eq. (27)"``, ``"Sec. 3.3, Fig. 6"``).
+        status : str
+            One of :data:`VERDICT_STATUSES`: ``"confirmed"`` (our computation agrees),
+            ``"misprint"`` (a printed quantity is wrong and one reading makes every number
+            involved agree), ``"error"`` (the statement is wrong under every reading tried),
+            ``"differs on our model"`` (our model gives otherwise, for a reason stated),
+            ``"unverifiable"`` (the paper does not give what is needed to check it).
+        evidence : str
+            The computation and the numbers that support the verdict, as printed by the
+            notebook (never empty).
+        reading : str
+            For ``"misprint"``: the reading that fixes the paper (required). For ``"error"``:
+            the readings tried that would have made the paper right (required). Otherwise
+            optional.
+
+        Returns nothing (so that a bare call in a notebook cell prints nothing). On a book
+        with ``compare=False`` (a user's model file) nothing is recorded: the paper's
+        statements concern the paper's model.
+        """
+        if status not in VERDICT_STATUSES:
+            raise ValueError(f"verdict {key!r}: status {status!r} is not one of {VERDICT_STATUSES}")
+        for name, text in (("claim", claim), ("where", where), ("evidence", evidence)):
+            if not isinstance(text, str) or not text.strip():
+                raise ValueError(f"verdict {key!r}: {name} must be a non-empty string")
+        if status in ("misprint", "error") and not str(reading).strip():
+            need = "the reading that fixes it" if status == "misprint" else "the readings tried"
+            raise ValueError(f"verdict {key!r}: a {status!r} verdict needs reading= ({need})")
+        if key in self.verdicts:
+            raise ValueError(f"verdict {key!r} recorded twice")
+        if not self.compare:
+            return None
+        self.verdicts[key] = {"claim": claim, "where": where, "status": status,
+                              "evidence": evidence, "reading": str(reading)}
+        return None
+
+    def to_dict(self):
+        """The book as saved: ``{"notebook", "values", "verdicts"}``."""
+        return {"notebook": self.notebook, "values": self.values, "verdicts": self.verdicts}
+
     def save(self, values_dir):
         """Write ``values_dir / f"{notebook}.json"`` and return its path."""
         path = Path(values_dir) / f"{self.notebook}.json"
-        path.write_text(json.dumps(self.values, indent=1, allow_nan=True) + "\n")
+        path.write_text(json.dumps(self.to_dict(), indent=1, allow_nan=True) + "\n")
         return path
+
+    def verdict_table(self):
+        """The book's verdicts as a Markdown table, for display in the notebook."""
+        return verdict_table(self.verdict_rows(), with_notebook=False)
+
+    def verdict_rows(self):
+        """The book's verdicts as ledger rows."""
+        return [dict(notebook=self.notebook, key=k, **v) for k, v in self.verdicts.items()]
 
     def rows(self):
         """The book as comparison rows (dicts with the ``comparison.csv`` columns)."""
@@ -101,12 +171,67 @@ def _row(notebook, key, v):
             "source": v["source"], "note": v.get("note", "")}
 
 
+def load_values(path):
+    """Read one values JSON; return ``{"notebook", "values", "verdicts", ...}``.
+
+    A file without the ``"values"`` section (the flat ``{key: entry}`` layout) is read as
+    values only.
+    """
+    path = Path(path)
+    data = json.loads(path.read_text())
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a values file holds a JSON object")
+    if "values" not in data:
+        data = {"notebook": path.stem, "values": data, "verdicts": {}}
+    data.setdefault("notebook", path.stem)
+    data.setdefault("verdicts", {})
+    return data
+
+
 def comparison_rows(values_dir):
     """Rows for every ``*.json`` in ``values_dir``, notebooks in name order."""
     rows = []
     for path in sorted(Path(values_dir).glob("*.json")):
-        for k, v in json.loads(path.read_text()).items():
+        for k, v in load_values(path)["values"].items():
             rows.append(_row(path.stem, k, v))
+    return rows
+
+
+def verdict_rows(values_dir):
+    """Every verdict of every ``*.json`` in ``values_dir``, notebooks in name order."""
+    rows = []
+    for path in sorted(Path(values_dir).glob("*.json")):
+        for k, v in load_values(path)["verdicts"].items():
+            rows.append(dict(notebook=path.stem, key=k, **v))
+    return rows
+
+
+_LEDGER_COLS = ["notebook", "key", "where", "status", "claim", "evidence", "reading"]
+
+
+def verdict_table(rows, with_notebook=True):
+    """Format ledger rows as a Markdown table."""
+    cols = _LEDGER_COLS if with_notebook else _LEDGER_COLS[1:]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = [f"`{r[c]}`" if c == "key" else str(r.get(c, "")) for c in cols]
+        lines.append("| " + " | ".join(c.replace("|", "/").replace("\n", " ") for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_ledger(values_dir, out_dir):
+    """Write ``verdicts.csv`` and ``verdicts.md`` (every verdict on the paper) into ``out_dir``; return the rows."""
+    rows = verdict_rows(values_dir)
+    out_dir = Path(out_dir)
+    with open(out_dir / "verdicts.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=_LEDGER_COLS, extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+    counts = {s: sum(r["status"] == s for r in rows) for s in VERDICT_STATUSES}
+    head = ", ".join(f"{n} {s}" for s, n in counts.items())
+    (out_dir / "verdicts.md").write_text(
+        "# Verdicts on the paper's statements\n\n" f"{len(rows)} verdicts: {head}.\n\n"
+        + verdict_table(rows))
     return rows
 
 

@@ -23,4 +23,4 @@ def test_values_are_deterministic(nb, params, tmp_path):
         (path,) = (out / "values").glob("*.json")
         runs.append(json.loads(path.read_text()))
     assert runs[0] == runs[1]
-    assert len(runs[0]) >= 5
+    assert len(runs[0]["values"]) >= 5

@@ -22,7 +22,7 @@ def test_value_book_roundtrip(tmp_path):
     with pytest.raises(ValueError, match="complex"):
         vb.add("z", 1j)
     vb.save(tmp_path)
-    data = json.loads((tmp_path / "99_test.json").read_text())
+    data = json.loads((tmp_path / "99_test.json").read_text())["values"]
     assert data["a"] == {"paper": 1.6, "reproduced": 2.0, "unit": "-", "source": "Eq. (1)", "note": ""}
     assert data["b"]["reproduced"] == [1, 2] and data["c"]["reproduced"] is True
     rows = comparison_rows(tmp_path)
@@ -107,3 +107,31 @@ def test_parse_value():
     assert reproduce.parse_value("3") == 3 and reproduce.parse_value("2.5e3") == 2500.0
     assert reproduce.parse_value("False") is False and reproduce.parse_value("None") is None
     assert reproduce.parse_value("[1, 2]") == [1, 2] and reproduce.parse_value("a.npz") == "a.npz"
+
+
+def test_verdict_ledger(tmp_path):
+    vb = ValueBook("99_test")
+    vb.add("a", 1.0)
+    assert vb.verdict("eq1", "x equals 2", "Eq. (1)", "confirmed", "computed 2.000") is None
+    vb.verdict("eq2", "k2 = 10", "Eq. (27)", "misprint", "m2 = 1 fits to 9e-6", reading="m2 = 1")
+    with pytest.raises(ValueError, match="not one of"):
+        vb.verdict("eq3", "c", "w", "wrong", "e")
+    with pytest.raises(ValueError, match="needs reading"):
+        vb.verdict("eq3", "c", "w", "misprint", "e")
+    with pytest.raises(ValueError, match="needs reading"):
+        vb.verdict("eq3", "c", "w", "error", "e", reading=" ")
+    with pytest.raises(ValueError, match="evidence must be"):
+        vb.verdict("eq3", "c", "w", "confirmed", "")
+    with pytest.raises(ValueError, match="recorded twice"):
+        vb.verdict("eq1", "c", "w", "confirmed", "e")
+    vb.save(tmp_path)
+    from avi_helpers.values import verdict_rows, write_ledger
+    rows = write_ledger(tmp_path, tmp_path)
+    assert [r["key"] for r in rows] == ["eq1", "eq2"] == [r["key"] for r in verdict_rows(tmp_path)]
+    got = list(csv.DictReader(open(tmp_path / "verdicts.csv")))
+    assert got[1]["status"] == "misprint" and got[1]["reading"] == "m2 = 1"
+    md = (tmp_path / "verdicts.md").read_text()
+    assert "2 verdicts: 1 confirmed, 1 misprint, 0 error" in md and "| 99_test | `eq2` | Eq. (27) | misprint |" in md
+    user = ValueBook("99_user", compare=False)
+    user.verdict("eq1", "x equals 2", "Eq. (1)", "confirmed", "computed 2.000")
+    assert user.verdicts == {}
