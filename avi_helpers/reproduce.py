@@ -8,21 +8,40 @@ Usage::
 
 Writes under the output folder: ``notebooks/`` (executed copies), ``html/`` (an HTML export
 of each), ``figures/``, ``values/`` (written by the notebooks themselves),
-``comparison.csv`` and ``summary.md``, ``verdicts.csv`` and ``verdicts.md`` (the ledger). Parameter names are checked against every selected
+``comparison.csv`` and ``summary.md``, ``verdicts.csv`` and ``verdicts.md`` (the ledger) and
+``run.json`` (what this run did). Parameter names are checked against every selected
 notebook's ``parameters`` cell before anything runs; a failing notebook is reported with
 its cell and error, the others still run, and the exit status is non-zero.
+
+Provenance: every values file, executed notebook and HTML page records what computed it (the
+parameters as run, defaults and overrides, the model file and its SHA-256, the package
+version and git commit, the library versions, start and end time). Before a notebook runs,
+its earlier values file is moved to ``values/previous/``; a notebook that fails leaves no
+values presented as current (anything it wrote goes to ``values/failed/``). The summary says
+for every notebook whether its numbers come from this run, from an earlier run, or are
+missing, and labels runs with non-default parameters or a model file, for which the paper's
+numbers are not set beside ours.
 """
 
 import argparse
 import ast
+import json
+import shutil
 import sys
 import time
+import uuid
 from pathlib import Path
 
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
-from .values import write_comparison, write_ledger
+from .values import (code_provenance, file_sha256, load_values, now_iso, write_comparison,
+                     write_ledger)
 
-__all__ = ["find_notebooks", "parse_value", "check_parameters", "run", "main"]
+__all__ = ["find_notebooks", "parse_value", "check_parameters", "notebook_defaults",
+           "PRESENTATION_PARAMETERS", "run", "main"]
+
+#: Parameters that change where or how results are shown, never a number: a run that
+#: overrides only these is still the paper's configuration.
+PRESENTATION_PARAMETERS = frozenset({"output_dir", "interactive"})
 
 
 def find_notebooks(selection=None, notebooks_dir=NOTEBOOKS_DIR):
@@ -68,11 +87,63 @@ def check_parameters(notebooks, params):
     return {nb: {k: v for k, v in params.items() if k in names} for nb, names in declared.items()}
 
 
+def notebook_defaults(nb_path):
+    """The parameters cell's defaults of a notebook, as Python values where they are literals."""
+    import papermill as pm
+
+    out = {}
+    for name, info in pm.inspect_notebook(str(nb_path)).items():
+        text = info.get("default")
+        try:
+            out[name] = ast.literal_eval(text)
+        except (ValueError, SyntaxError, TypeError):
+            out[name] = text
+    return out
+
+
+def _configuration(overrides):
+    """``"paper"`` or a label of what departs from the paper's configuration."""
+    changed = {k: v for k, v in overrides.items() if k not in PRESENTATION_PARAMETERS}
+    if not changed:
+        return "paper"
+    return "non-default: " + ", ".join(f"{k}={v!r}" for k, v in sorted(changed.items()))
+
+
+def _model_file(params):
+    """``{"path", "sha256"}`` of the run's model file, or None."""
+    path = params.get("model_path")
+    if path in (None, "", "None"):
+        return None
+    full = Path(path) if Path(path).is_absolute() else REPO_ROOT / path
+    return {"path": str(path), "sha256": file_sha256(full) if full.exists() else None}
+
+
+def _stamp(nb_path, prov):
+    """Put the run's provenance into an executed notebook: metadata and a first cell."""
+    import nbformat
+
+    nb = nbformat.read(str(nb_path), as_version=4)
+    nb.metadata["avi_repro_provenance"] = prov
+    lines = [f"**Run provenance** (written by the runner): {prov['configuration']} configuration; "
+             f"started {prov['started']}, finished {prov['finished']}; status {prov['status']}.",
+             "", f"- parameters as run: `{json.dumps(prov['parameters'], default=str)}`",
+             f"- overrides: `{json.dumps(prov['overrides'], default=str)}`",
+             f"- model file: `{json.dumps(prov['model_file'])}`",
+             f"- code: avi-helpers {prov['package_version']}, git commit `{prov['git_commit']}`"
+             f"{' (work tree modified)' if prov['git_modified'] else ''}; "
+             + ", ".join(f"{k} {v}" for k, v in prov["libraries"].items())]
+    cell = nbformat.v4.new_markdown_cell("\n".join(lines))
+    cell.metadata["tags"] = ["provenance"]
+    nb.cells.insert(0, cell)
+    nbformat.write(nb, str(nb_path))
+
+
 def _export_html(nb_path, html_path):
     import nbformat
     from nbconvert import HTMLExporter
 
-    body, _ = HTMLExporter().from_notebook_node(nbformat.read(str(nb_path), as_version=4))
+    nb = nbformat.read(str(nb_path), as_version=4)
+    body, _ = HTMLExporter().from_notebook_node(nb)
     Path(html_path).write_text(body)
 
 
@@ -99,14 +170,20 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         raise ValueError(f"no notebooks found in {notebooks_dir}")
     per_nb = check_parameters(notebooks, params)
     root, _, values_dir = output_dirs(output_dir if output_dir is not None else RESULTS_DIR)
-    (root / "notebooks").mkdir(exist_ok=True)
-    (root / "html").mkdir(exist_ok=True)
-    status = {}
+    for sub in ("notebooks", "html"):
+        (root / sub).mkdir(exist_ok=True)
+    run_id = f"{now_iso()}-{uuid.uuid4().hex[:8]}"
+    code = code_provenance()
+    status, manifest = {}, {}
     for nb in notebooks:
         out = root / "notebooks" / nb.name
         p = dict(per_nb[nb], output_dir=str(root))
+        values_file = values_dir / f"{nb.stem}.json"
+        if values_file.exists():                      # never shown as current again
+            (values_dir / "previous").mkdir(exist_ok=True)
+            shutil.move(str(values_file), values_dir / "previous" / values_file.name)
         log(f"== {nb.stem}  parameters: {p}")
-        t0 = time.perf_counter()
+        started, t0 = now_iso(), time.perf_counter()
         try:
             pm.execute_notebook(str(nb), str(out), parameters=p, kernel_name="python3",
                                 cwd=str(Path(notebooks_dir)), progress_bar=progress)
@@ -118,9 +195,30 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         except Exception as err:  # kernel died, bad notebook file, ...
             status[nb.stem] = f"{type(err).__name__}: {err}"
             log(f"   FAILED: {type(err).__name__}: {err}")
-        if html and out.exists():
-            _export_html(out, root / "html" / f"{nb.stem}.html")
-    rows = write_comparison(values_dir, root)
+        overrides = {k: v for k, v in per_nb[nb].items()}
+        prov = dict(code, notebook=nb.stem, run_id=run_id, started=started, finished=now_iso(),
+                    status="ok" if status[nb.stem] is None else "failed",
+                    error=status[nb.stem], parameters=dict(notebook_defaults(nb), **p),
+                    overrides=overrides, configuration=_configuration(overrides),
+                    model_file=_model_file(dict(notebook_defaults(nb), **p)))
+        manifest[nb.stem] = prov
+        if values_file.exists():
+            if status[nb.stem] is None:
+                data = load_values(values_file)
+                data["provenance"] = dict(data.get("provenance", {}), **prov)
+                values_file.write_text(json.dumps(data, indent=1, allow_nan=True) + "\n")
+            else:
+                (values_dir / "failed").mkdir(exist_ok=True)
+                shutil.move(str(values_file), values_dir / "failed" / values_file.name)
+        if out.exists():
+            _stamp(out, prov)
+            if html:
+                _export_html(out, root / "html" / f"{nb.stem}.html")
+    (root / "run.json").write_text(json.dumps({"run_id": run_id, "notebooks": manifest},
+                                              indent=1, default=str) + "\n")
+    all_stems = [b.stem for b in find_notebooks(None, notebooks_dir)]
+    rows = write_comparison(values_dir, root, run_id=run_id, failed=[k for k, v in status.items() if v],
+                            expected=all_stems)
     log(f"== {len(rows)} values compared: {root / 'summary.md'}")
     verdicts = write_ledger(values_dir, root)
     log(f"== {len(verdicts)} verdicts on the paper: {root / 'verdicts.md'}")

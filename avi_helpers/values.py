@@ -3,9 +3,11 @@
 Each notebook collects its key numbers in a :class:`ValueBook` and saves them as
 ``values/NN_name.json``::
 
-    {"notebook": "NN_name",
-     "values":   {key: {"paper", "reproduced", "unit", "source", "note"}},
-     "verdicts": {key: {"claim", "where", "status", "evidence", "reading"}}}
+    {"notebook":   "NN_name",
+     "provenance": {code version and git commit, library versions, start and end time;
+                    the runner adds the parameters as run and the model file's hash},
+     "values":     {key: {"paper", "reproduced", "unit", "source", "note"}},
+     "verdicts":   {key: {"claim", "where", "status", "evidence", "reading"}}}
 
 :func:`comparison_rows` gathers every notebook's values into one table, written by the
 runner as ``comparison.csv`` and ``summary.md``; :func:`verdict_rows` gathers every verdict
@@ -15,14 +17,18 @@ that the paper is right, misprinted, wrong or unverifiable is made only through
 """
 
 import csv
+import datetime
+import hashlib
 import json
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["ValueBook", "VERDICT_STATUSES", "rel_diff", "comparison_rows", "write_comparison",
-           "markdown_table", "load_values", "verdict_rows", "verdict_table", "write_ledger"]
+           "markdown_table", "load_values", "verdict_rows", "verdict_table", "write_ledger",
+           "code_provenance", "file_sha256", "now_iso", "notebook_status"]
 
 #: The verdicts a statement of the paper can receive.
 VERDICT_STATUSES = ("confirmed", "misprint", "error", "differs on our model", "unverifiable")
@@ -45,6 +51,54 @@ def _plain(x):
     if isinstance(x, complex):
         raise ValueError("complex values cannot be stored; store real and imaginary parts")
     raise ValueError(f"cannot store a value of type {type(x).__name__}")
+
+
+def now_iso():
+    """The current UTC time, ISO 8601 to the second."""
+    return datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
+
+
+def file_sha256(path):
+    """SHA-256 of a file, or of every file below a folder (names and contents, in name order)."""
+    path = Path(path)
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        if path.is_dir():
+            h.update(str(f.relative_to(path)).encode() + b"\0")
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _git(*args):
+    from .paths import REPO_ROOT
+
+    try:
+        out = subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def code_provenance():
+    """What code computed a result: package version, git commit (and whether the work tree
+    differs from it), Python and the numerical libraries' versions."""
+    import platform
+    from importlib import metadata
+
+    def version(dist):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
+    commit = _git("rev-parse", "HEAD")
+    status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"package_version": version("avi-helpers"), "git_commit": commit,
+            "git_modified": None if status is None else bool(status),
+            "python": platform.python_version(),
+            "libraries": {d: version(d) for d in ("numpy", "scipy", "control", "slycot")}}
 
 
 def rel_diff(paper, reproduced):
@@ -76,6 +130,7 @@ class ValueBook:
         self.compare = bool(compare)
         self.values = {}
         self.verdicts = {}
+        self.started = now_iso()
 
     def add(self, key, reproduced, paper=None, unit="", source="", note=""):
         """Record ``key``; ``paper`` is the paper's number (or ``None`` if it prints none).
@@ -136,8 +191,11 @@ class ValueBook:
         return None
 
     def to_dict(self):
-        """The book as saved: ``{"notebook", "values", "verdicts"}``."""
-        return {"notebook": self.notebook, "values": self.values, "verdicts": self.verdicts}
+        """The book as saved: ``{"notebook", "provenance", "values", "verdicts"}``."""
+        prov = dict(code_provenance(), started=self.started, finished=now_iso(),
+                    compared_with_paper=self.compare)
+        return {"notebook": self.notebook, "provenance": prov, "values": self.values,
+                "verdicts": self.verdicts}
 
     def save(self, values_dir):
         """Write ``values_dir / f"{notebook}.json"`` and return its path."""
@@ -165,10 +223,11 @@ class ValueBook:
         return self.table()
 
 
-def _row(notebook, key, v):
+def _row(notebook, key, v, run="", configuration=""):
     return {"notebook": notebook, "key": key, "paper": v["paper"], "reproduced": v["reproduced"],
             "rel_diff": rel_diff(v["paper"], v["reproduced"]), "unit": v["unit"],
-            "source": v["source"], "note": v.get("note", "")}
+            "source": v["source"], "note": v.get("note", ""), "run": run,
+            "configuration": configuration}
 
 
 def load_values(path):
@@ -188,12 +247,34 @@ def load_values(path):
     return data
 
 
-def comparison_rows(values_dir):
-    """Rows for every ``*.json`` in ``values_dir``, notebooks in name order."""
+def _origin(data, run_id):
+    """``(run, configuration)`` labels of one values file."""
+    prov = data.get("provenance", {})
+    if run_id is not None and prov.get("run_id") == run_id:
+        run = "this run"
+    else:
+        run = f"earlier run, finished {prov.get('finished', 'at an unknown time')}"
+    configuration = prov.get("configuration")
+    if configuration is None:
+        configuration = "not recorded (written outside the runner)"
+    return run, configuration
+
+
+def comparison_rows(values_dir, run_id=None):
+    """Rows for every ``*.json`` in ``values_dir``, notebooks in name order.
+
+    Each row says where its number comes from (``run``: this run, given its ``run_id``, or
+    an earlier one) and in which ``configuration`` it was computed. The paper's number is
+    set beside ours only for the paper's configuration.
+    """
     rows = []
     for path in sorted(Path(values_dir).glob("*.json")):
-        for k, v in load_values(path)["values"].items():
-            rows.append(_row(path.stem, k, v))
+        data = load_values(path)
+        run, configuration = _origin(data, run_id)
+        for k, v in data["values"].items():
+            if configuration != "paper" and "provenance" in data and "run_id" in data["provenance"]:
+                v = dict(v, paper=None)
+            rows.append(_row(path.stem, k, v, run, configuration))
     return rows
 
 
@@ -250,28 +331,65 @@ def _fmt(x):
 
 def markdown_table(rows, with_notebook=True):
     """Format comparison rows as a Markdown table (paper, reproduced, difference)."""
+    tagged = with_notebook and any(r.get("run") for r in rows)
     head = (["notebook"] if with_notebook else []) + ["key", "paper", "reproduced", "diff", "unit",
-                                                      "source", "note"]
+                                                      "source", "note"] + (["run"] if tagged else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         d = "-" if r["rel_diff"] is None else f"{100 * r['rel_diff']:+.1f} %"
         cells = ([r["notebook"]] if with_notebook else []) + [
             f"`{r['key']}`", _fmt(r["paper"]), _fmt(r["reproduced"]), d, r["unit"], r["source"],
-            r.get("note", "")]
+            r.get("note", "")] + ([r.get("run", "")] if tagged else [])
         lines.append("| " + " | ".join(str(c).replace("|", "/") for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def write_comparison(values_dir, out_dir):
-    """Write ``comparison.csv`` and ``summary.md`` into ``out_dir``; return the rows."""
-    rows = comparison_rows(values_dir)
+def notebook_status(values_dir, run_id=None, failed=(), expected=()):
+    """One row per notebook: where its numbers come from (this run, earlier, failed, missing)."""
+    books = {p.stem: load_values(p) for p in sorted(Path(values_dir).glob("*.json"))}
+    rows = []
+    for stem in sorted(set(books) | set(expected) | set(failed)):
+        prov = books.get(stem, {}).get("provenance", {})
+        if stem in failed:
+            state = "FAILED in this run: no current values (earlier ones in values/previous/)"
+        elif stem not in books:
+            state = "missing: not run, or failed in an earlier run"
+        else:
+            state = _origin(books[stem], run_id)[0]
+            if state != "this run":
+                state += " (stale: not recomputed now)"
+        rows.append({"notebook": stem, "state": state,
+                     "configuration": (_origin(books[stem], run_id)[1] if stem in books else "-"),
+                     "commit": (prov.get("git_commit") or "-")[:10]
+                     + (" (modified)" if prov.get("git_modified") else "")})
+    return rows
+
+
+def write_comparison(values_dir, out_dir, run_id=None, failed=(), expected=()):
+    """Write ``comparison.csv`` and ``summary.md`` into ``out_dir``; return the rows.
+
+    With ``run_id`` (the runner's), the summary opens with a table of every notebook in
+    ``expected`` and ``failed`` saying whether its numbers are from this run, from an earlier
+    run (stale), or missing because it failed, and in which configuration they were computed.
+    """
+    rows = comparison_rows(values_dir, run_id)
     out_dir = Path(out_dir)
-    cols = ["notebook", "key", "paper", "reproduced", "rel_diff", "unit", "source"]
+    cols = ["notebook", "key", "paper", "reproduced", "rel_diff", "unit", "source", "run",
+            "configuration"]
     with open(out_dir / "comparison.csv", "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         wr.writeheader()
         for r in rows:
             wr.writerow({c: (json.dumps(r[c]) if isinstance(r[c], list) else r[c]) for c in cols})
+    status = notebook_status(values_dir, run_id, failed, expected)
+    head = ["| notebook | numbers | configuration | code |", "|---|---|---|---|"]
+    head += [f"| {r['notebook']} | {r['state']} | {r['configuration']} | {r['commit']} |"
+             for r in status]
+    departs = [r for r in status if r["configuration"] not in ("paper", "-")]
+    warn = ("\n**Not the paper's configuration:** "
+            + "; ".join(f"{r['notebook']} ({r['configuration']})" for r in departs)
+            + ". The paper's numbers are not set beside these rows.\n" if departs else "")
     (out_dir / "summary.md").write_text(
-        "# Reproduced values side by side with the paper\n\n" + markdown_table(rows))
+        "# Reproduced values side by side with the paper\n\n" + "\n".join(head) + "\n" + warn
+        + "\n" + markdown_table(rows))
     return rows

@@ -31,7 +31,8 @@ def test_value_book_roundtrip(tmp_path):
     with open(tmp_path / "comparison.csv") as fh:
         got = list(csv.DictReader(fh))
     assert [r["key"] for r in got] == ["a", "b", "c"]
-    assert list(got[0]) == ["notebook", "key", "paper", "reproduced", "rel_diff", "unit", "source"]
+    assert list(got[0]) == ["notebook", "key", "paper", "reproduced", "rel_diff", "unit", "source",
+                            "run", "configuration"]
     assert "| 99_test | `a` | 1.6 | 2 | +25.0 % |" in (tmp_path / "summary.md").read_text()
 
 
@@ -56,10 +57,12 @@ def _notebook(path, body, params="output_dir = 'results'  # out\nx = 1  # a para
 
 
 GOOD = """
-root = pathlib.Path(output_dir) / 'values'
-root.mkdir(parents=True, exist_ok=True)
-(root / 'NAME.json').write_text(json.dumps({'x': {'paper': 1, 'reproduced': x, 'unit': '',
-                                                 'source': 's'}}))
+from avi_helpers.values import ValueBook
+if x == 7:
+    raise RuntimeError('x = 7 fails on purpose')
+vb = ValueBook('NAME')
+vb.add('x', x, paper=1, source='s')
+vb.save(pathlib.Path(output_dir) / 'values');
 """
 
 
@@ -135,3 +138,66 @@ def test_verdict_ledger(tmp_path):
     user = ValueBook("99_user", compare=False)
     user.verdict("eq1", "x equals 2", "Eq. (1)", "confirmed", "computed 2.000")
     assert user.verdicts == {}
+
+
+def _summary(out):
+    return (out / "summary.md").read_text()
+
+
+def test_runner_provenance_and_stale_values(fake_notebooks, tmp_path):
+    """Full run, then a failing one-notebook run, then a parameterised one: the summary says
+    exactly what each number is."""
+    import subprocess
+
+    out = tmp_path / "out"
+    quiet = dict(output_dir=out, notebooks_dir=fake_notebooks, progress=False, log=lambda *a: None,
+                 html=False)
+    reproduce.run(["01", "03"], params={}, **quiet)
+    v1 = json.loads((out / "values" / "01_good.json").read_text())
+    prov = v1["provenance"]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert prov["git_commit"] == head and prov["status"] == "ok"
+    assert prov["parameters"]["x"] == 1 and prov["overrides"] == {} and prov["configuration"] == "paper"
+    assert set(prov["libraries"]) == {"numpy", "scipy", "control", "slycot"}
+    assert prov["started"] <= prov["finished"] and prov["model_file"] is None
+    nb = nbformat.read(str(out / "notebooks" / "01_good.ipynb"), as_version=4)
+    assert nb.metadata["avi_repro_provenance"]["run_id"] == prov["run_id"]
+    assert "Run provenance" in nb.cells[0].source and prov["git_commit"] in nb.cells[0].source
+    rows = list(csv.DictReader(open(out / "comparison.csv")))
+    assert [(r["notebook"], r["paper"], r["run"]) for r in rows] == [("01_good", "1", "this run"),
+                                                                    ("03_good", "1", "this run")]
+    # a failing one-notebook run: 01's earlier value is moved aside, not shown as current
+    status = reproduce.run(["01"], params={"x": 7}, **quiet)
+    assert "x = 7 fails on purpose" in status["01_good"]
+    assert not (out / "values" / "01_good.json").exists()
+    assert (out / "values" / "previous" / "01_good.json").exists()
+    rows = list(csv.DictReader(open(out / "comparison.csv")))
+    assert [(r["notebook"], r["run"].split(",")[0]) for r in rows] == [("03_good", "earlier run")]
+    text = _summary(out)
+    assert "| 01_good | FAILED in this run" in text and "| 03_good | earlier run" in text
+    assert "stale" in text and "| 02_bad | missing" in text
+    # a parameterised run: labelled, and the paper's number is not set beside it
+    reproduce.run(["03"], params={"x": 5}, **quiet)
+    rows = list(csv.DictReader(open(out / "comparison.csv")))
+    assert rows == [dict(rows[0], notebook="03_good", paper="", reproduced="5", run="this run",
+                         configuration="non-default: x=5")]
+    text = _summary(out)
+    assert "Not the paper's configuration:** 03_good (non-default: x=5)" in text
+    assert json.loads((out / "run.json").read_text())["notebooks"]["03_good"]["overrides"] == {"x": 5}
+
+
+def test_runner_records_model_file_hash(tmp_path):
+    import hashlib
+
+    d = tmp_path / "nbs"
+    d.mkdir()
+    model = tmp_path / "m.npz"
+    model.write_bytes(b"not really a model")
+    _notebook(d / "01_m.ipynb", GOOD.replace("NAME", "01_m"),
+              params="output_dir = 'results'  # out\nx = 1  # a parameter\nmodel_path = None  # a file")
+    out = tmp_path / "out"
+    reproduce.run(params={"model_path": str(model)}, output_dir=out, notebooks_dir=d, html=False,
+                  progress=False, log=lambda *a: None)
+    prov = json.loads((out / "values" / "01_m.json").read_text())["provenance"]
+    assert prov["model_file"] == {"path": str(model), "sha256": hashlib.sha256(model.read_bytes()).hexdigest()}
+    assert prov["configuration"].startswith("non-default: model_path=")
