@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export JUPYTER_PREFER_ENV_PATH := 1
 export PYDEVD_DISABLE_FILE_VALIDATION := 1
 
-.PHONY: reproduce test lab bench env clean
+.PHONY: reproduce test bless lab bench env clean
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,13 @@ reproduce: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests --nbval --nbval-current-env notebooks
+
+# After a deliberate change that moves reproduced numbers: rerun every notebook in the paper's
+# configuration and rewrite data/baseline/ from it, printing what moved.
+bless: $(STAMP)
+	rm -rf results/bless
+	$(BIN)/python -m avi_helpers.reproduce --no-html -o results/bless
+	$(BIN)/python -m avi_helpers.baseline bless results/bless/values
 
 lab: $(STAMP)
 	$(BIN)/jupyter lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)

@@ -1,0 +1,232 @@
+"""The committed baseline of every reproduced value: no number changes unless someone meant it to.
+
+``data/baseline/NN_name.json`` holds, for each notebook, the values (and the verdict
+statuses) of a default ``make reproduce``, with the commit they were blessed at.
+``data/baseline/tolerances.json`` says how closely each value must be reproduced: a default
+(1e-10 relative, for closed forms and deterministic linear algebra) and rules, matched in
+order against ``"notebook:key"`` with shell-style patterns, that loosen it where a value
+comes out of an iteration whose last step may fall either way on another processor, or
+exclude it where it is expected to differ between machines (wall times). Booleans,
+integers, strings and verdict statuses are compared exactly.
+
+Use::
+
+    python -m avi_helpers.baseline check results/values     # table of every changed value; exit 1 if any
+    python -m avi_helpers.baseline bless results/values     # rewrite the baseline from these values
+
+``make bless`` reruns every notebook in the paper's configuration and blesses the result.
+"""
+
+import argparse
+import fnmatch
+import json
+import math
+import sys
+from pathlib import Path
+
+from .paths import DATA_DIR
+from .values import code_provenance, load_values, now_iso
+
+__all__ = ["BASELINE_DIR", "Tolerance", "load_tolerances", "compare_values", "compare_to_baseline",
+           "format_changes", "bless", "main"]
+
+BASELINE_DIR = DATA_DIR / "baseline"
+
+
+class Tolerance:
+    """How closely a value must be reproduced: ``|new - old| <= max(abs, rel * |old|)``,
+    elementwise for lists; ``exclude`` leaves the value out of the baseline."""
+
+    def __init__(self, rel=1e-10, abs=1e-12, exclude=False, why=""):
+        if rel < 0 or abs < 0:
+            raise ValueError("tolerances must be non-negative")
+        self.rel, self.abs, self.exclude, self.why = float(rel), float(abs), bool(exclude), why
+
+    def __repr__(self):
+        return "excluded" if self.exclude else f"rel {self.rel:.0e}, abs {self.abs:.0e}"
+
+    def close(self, old, new):
+        """True when ``new`` reproduces ``old`` (exact for non-floats, NaN equals NaN)."""
+        if isinstance(old, list) or isinstance(new, list):
+            return (isinstance(old, list) and isinstance(new, list) and len(old) == len(new)
+                    and all(self.close(a, b) for a, b in zip(old, new)))
+        if isinstance(old, bool) or isinstance(new, bool) or not (
+                isinstance(old, (int, float)) and isinstance(new, (int, float))):
+            return old == new and type(old) is type(new)
+        if isinstance(old, int) and isinstance(new, int):
+            return old == new
+        if math.isnan(old) or math.isnan(new):
+            return math.isnan(old) and math.isnan(new)
+        if math.isinf(old) or math.isinf(new):
+            return old == new
+        return abs(new - old) <= max(self.abs, self.rel * abs(old))
+
+
+def load_tolerances(path=None):
+    """``(default, rules)`` from ``tolerances.json``; each rule ``(pattern, Tolerance)``."""
+    path = Path(path) if path is not None else BASELINE_DIR / "tolerances.json"
+    spec = json.loads(path.read_text())
+    default = Tolerance(**spec["default"])
+    rules = []
+    for r in spec.get("rules", []):
+        r = dict(r)
+        pattern = r.pop("match")
+        if not r.get("why"):
+            raise ValueError(f"{path}: the rule for {pattern!r} does not say why")
+        rules.append((pattern, Tolerance(**r)))
+    return default, rules
+
+
+def _tolerance(notebook, key, default, rules):
+    name = f"{notebook}:{key}"
+    for pattern, tol in rules:
+        if fnmatch.fnmatchcase(name, pattern):
+            return tol
+    return default
+
+
+def _rel(old, new):
+    if (isinstance(old, (int, float)) and isinstance(new, (int, float))
+            and not isinstance(old, bool) and not isinstance(new, bool) and old != 0
+            and math.isfinite(old) and math.isfinite(new)):
+        return (new - old) / abs(old)
+    return None
+
+
+def _entries(data):
+    """``{key: value}`` to compare: reproduced values, and ``verdict:KEY`` statuses."""
+    out = {k: v["reproduced"] for k, v in data["values"].items()}
+    out.update({f"verdict:{k}": v["status"] for k, v in data.get("verdicts", {}).items()})
+    return out
+
+
+def compare_values(notebook, old, new, tolerances=None):
+    """Every difference between two ``{key: value}`` maps of one notebook.
+
+    Returns a list of dicts ``notebook, key, old, new, rel, tolerance, what`` where ``what``
+    is ``"changed"``, ``"new key"`` or ``"missing"``. Excluded keys are skipped.
+    """
+    default, rules = tolerances if tolerances is not None else load_tolerances()
+    changes = []
+    for key in sorted(set(old) | set(new), key=lambda k: (k not in old, k)):
+        tol = _tolerance(notebook, key, default, rules)
+        if tol.exclude:
+            continue
+        if key not in new:
+            what = "missing"
+        elif key not in old:
+            what = "new key"
+        elif not tol.close(old[key], new[key]):
+            what = "changed"
+        else:
+            continue
+        changes.append({"notebook": notebook, "key": key, "old": old.get(key), "new": new.get(key),
+                        "rel": _rel(old.get(key), new.get(key)), "tolerance": repr(tol),
+                        "what": what})
+    return changes
+
+
+def compare_to_baseline(values_dir, baseline_dir=None, notebooks=None):
+    """Compare the values files in ``values_dir`` with the baseline; return the changes.
+
+    ``notebooks`` (stems) limits the comparison; by default every baseline notebook is
+    expected in ``values_dir``. A values file computed in another configuration than the
+    paper's (see its provenance) is refused: the baseline holds the default run only.
+    """
+    baseline_dir = Path(baseline_dir) if baseline_dir is not None else BASELINE_DIR
+    tolerances = load_tolerances(baseline_dir / "tolerances.json")
+    stems = sorted(p.stem for p in baseline_dir.glob("[0-9][0-9]_*.json"))
+    if notebooks is not None:
+        stems = [s for s in stems if s in set(notebooks)]
+    changes = []
+    for stem in stems:
+        old = json.loads((baseline_dir / f"{stem}.json").read_text())["values"]
+        path = Path(values_dir) / f"{stem}.json"
+        if not path.exists():
+            changes.append({"notebook": stem, "key": "(whole notebook)", "old": f"{len(old)} values",
+                            "new": None, "rel": None, "tolerance": "-", "what": "missing"})
+            continue
+        data = load_values(path)
+        config = data.get("provenance", {}).get("configuration", "paper")
+        if config != "paper":
+            raise ValueError(f"{path} was computed in configuration {config!r}; the baseline "
+                             "holds the paper's configuration only")
+        changes += compare_values(stem, old, _entries(data), tolerances)
+    return changes
+
+
+def _fmt(x):
+    if isinstance(x, float):
+        return f"{x:.10g}"
+    if isinstance(x, list):
+        text = json.dumps(x)
+        return text if len(text) <= 60 else text[:57] + "..."
+    return "-" if x is None else str(x)
+
+
+def format_changes(changes):
+    """A readable table of changes (old, new, relative change, tolerance)."""
+    if not changes:
+        return "no value differs from the baseline\n"
+    head = f"{'notebook':<24} {'key':<44} {'old':>18} {'new':>18} {'rel':>10}  {'tolerance':<22} what"
+    lines = [head, "-" * len(head)]
+    for c in changes:
+        rel = "-" if c["rel"] is None else f"{c['rel']:+.2e}"
+        lines.append(f"{c['notebook']:<24} {c['key']:<44} {_fmt(c['old']):>18} {_fmt(c['new']):>18} "
+                     f"{rel:>10}  {c['tolerance']:<22} {c['what']}")
+    return "\n".join(lines) + f"\n{len(changes)} value(s) differ from the baseline\n"
+
+
+def bless(values_dir, baseline_dir=None):
+    """Rewrite the baseline from ``values_dir`` (a default run); return the changes it makes."""
+    baseline_dir = Path(baseline_dir) if baseline_dir is not None else BASELINE_DIR
+    baseline_dir.mkdir(parents=True, exist_ok=True)
+    paths = sorted(Path(values_dir).glob("[0-9][0-9]_*.json"))
+    if not paths:
+        raise ValueError(f"no values files in {values_dir}")
+    tolerances = load_tolerances(baseline_dir / "tolerances.json")
+    code = code_provenance()
+    changes = []
+    for path in paths:
+        data = load_values(path)
+        prov = data.get("provenance", {})
+        if prov.get("configuration", "paper") != "paper" or prov.get("status", "ok") != "ok":
+            raise ValueError(f"{path}: only a successful run in the paper's configuration can be "
+                             f"blessed (got {prov.get('configuration')!r}, {prov.get('status')!r})")
+        default, rules = tolerances
+        new = {k: v for k, v in _entries(data).items()
+               if not _tolerance(path.stem, k, default, rules).exclude}
+        target = baseline_dir / path.name
+        if target.exists():
+            changes += compare_values(path.stem, json.loads(target.read_text())["values"], new,
+                                      tolerances)
+        target.write_text(json.dumps({"notebook": path.stem, "blessed_at": code["git_commit"],
+                                      "work_tree_modified": code["git_modified"],
+                                      "blessed_on": now_iso(), "values": new},
+                                     indent=1, allow_nan=True) + "\n")
+    return changes
+
+
+def main(argv=None):
+    """``check VALUES_DIR`` (exit 1 when a value changed) or ``bless VALUES_DIR``."""
+    ap = argparse.ArgumentParser(prog="python -m avi_helpers.baseline", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("action", choices=["check", "bless"])
+    ap.add_argument("values_dir", help="the values/ folder of a default run")
+    args = ap.parse_args(argv)
+    try:
+        if args.action == "check":
+            changes = compare_to_baseline(args.values_dir)
+            print(format_changes(changes), end="")
+            return 1 if changes else 0
+        changes = bless(args.values_dir)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print("blessed; what moved against the previous baseline:")
+    print(format_changes(changes), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""The committed baseline: every reproduced value of a default run, compared within its stated tolerance."""
+
+import json
+import shutil
+
+import pytest
+
+from avi_helpers import baseline
+from avi_helpers.baseline import Tolerance, compare_to_baseline, compare_values, format_changes
+from avi_helpers.paths import DATA_DIR
+
+
+def test_default_run_matches_the_baseline(default_run):
+    changes = compare_to_baseline(default_run / "values")
+    assert not changes, ("reproduced values moved; if that was meant, run `make bless` and say why "
+                         "in the commit:\n" + format_changes(changes))
+
+
+def test_every_notebook_has_a_baseline(default_run):
+    stems = sorted(p.stem for p in (default_run / "values").glob("[0-9][0-9]_*.json"))
+    assert stems and stems == sorted(p.stem for p in (DATA_DIR / "baseline").glob("[0-9][0-9]_*.json"))
+
+
+def test_tolerance_rules():
+    default, rules = baseline.load_tolerances()
+    assert all(t.why for _, t in rules) and default.rel == 1e-10
+    tol = Tolerance(rel=1e-6, abs=0.0)
+    assert tol.close(1.0, 1.0 + 5e-7) and not tol.close(1.0, 1.0 + 2e-6)
+    assert tol.close([1.0, 2.0], [1.0, 2.0 + 1e-6]) and not tol.close([1.0, 2.0], [1.0])
+    assert not tol.close(True, 1) and not tol.close(3, 4) and tol.close(float("nan"), float("nan"))
+    assert not tol.close("a", "b") and tol.close(["x", 1], ["x", 1])
+    with pytest.raises(ValueError, match="non-negative"):
+        Tolerance(rel=-1)
+
+
+def test_compare_reports_every_kind_of_change():
+    tols = (Tolerance(rel=1e-10), [("nb:*_seconds", Tolerance(exclude=True, why="wall time"))])
+    old = {"a": 1.0, "b": True, "gone": 2, "t_seconds": 3.0, "same": [1, 2]}
+    new = {"a": 1.0 + 1e-6, "b": False, "added": "x", "t_seconds": 9.0, "same": [1, 2]}
+    changes = compare_values("nb", old, new, tols)
+    assert [(c["key"], c["what"]) for c in changes] == [("a", "changed"), ("b", "changed"),
+                                                         ("gone", "missing"), ("added", "new key")]
+    assert changes[0]["rel"] == pytest.approx(1e-6)
+    table = format_changes(changes)
+    assert "1.000001" in table and "+1.00e-06" in table and "rel 1e-10" in table
+    assert "4 value(s) differ" in table
+
+
+def test_check_refuses_a_non_paper_run_and_reports_missing(tmp_path, default_run):
+    base = tmp_path / "base"
+    shutil.copytree(DATA_DIR / "baseline", base)
+    values = tmp_path / "values"
+    values.mkdir()
+    src = json.loads((default_run / "values" / "02_truncation_pitfalls.json").read_text())
+    # a deliberate change: one number moves, one verdict changes status
+    key = next(k for k, v in src["values"].items() if isinstance(v["reproduced"], float)
+               and not isinstance(v["reproduced"], bool))
+    src["values"][key]["reproduced"] *= 1.001
+    (values / "02_truncation_pitfalls.json").write_text(json.dumps(src))
+    changes = compare_to_baseline(values, base, notebooks=["02_truncation_pitfalls", "01_modal_theory"])
+    assert ("01_modal_theory", "missing") in [(c["notebook"], c["what"]) for c in changes]
+    assert (key, "changed") in [(c["key"], c["what"]) for c in changes]
+    src["provenance"]["configuration"] = "non-default: k2=10"
+    (values / "02_truncation_pitfalls.json").write_text(json.dumps(src))
+    with pytest.raises(ValueError, match="paper's configuration only"):
+        compare_to_baseline(values, base, notebooks=["02_truncation_pitfalls"])
+
+
+def test_bless_rewrites_and_reports(tmp_path, default_run):
+    base = tmp_path / "base"
+    base.mkdir()
+    shutil.copy(DATA_DIR / "baseline" / "tolerances.json", base)
+    assert baseline.bless(default_run / "values", base) == []
+    assert compare_to_baseline(default_run / "values", base) == []
+    saved = json.loads((base / "01_modal_theory.json").read_text())
+    assert saved["blessed_at"] and saved["values"]
+    assert not any(k.endswith("_seconds") for k in saved["values"])
