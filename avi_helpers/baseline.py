@@ -216,7 +216,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     try:
         if args.action == "check":
-            changes = compare_to_baseline(args.values_dir)
+            present = sorted(p.stem for p in Path(args.values_dir).glob("[0-9][0-9]_*.json"))
+            absent = sorted(p.stem for p in BASELINE_DIR.glob("[0-9][0-9]_*.json")
+                            if p.stem not in present)
+            changes = compare_to_baseline(args.values_dir, notebooks=present)
+            if absent:
+                print(f"not in {args.values_dir}, not compared: {', '.join(absent)}")
             print(format_changes(changes), end="")
             return 1 if changes else 0
         changes = bless(args.values_dir)
