@@ -37,7 +37,7 @@ from .values import (code_provenance, file_sha256, load_values, now_iso, write_c
                      write_ledger)
 
 __all__ = ["find_notebooks", "parse_value", "check_parameters", "notebook_defaults",
-           "PRESENTATION_PARAMETERS", "run", "main"]
+           "notebook_title", "PRESENTATION_PARAMETERS", "MATHJAX_URL", "run", "main"]
 
 #: Parameters that change where or how results are shown, never a number: a run that
 #: overrides only these is still the paper's configuration.
@@ -138,12 +138,47 @@ def _stamp(nb_path, prov):
     nbformat.write(nb, str(nb_path))
 
 
+#: MathJax served from beside the HTML pages, so that equations render with no network.
+MATHJAX_URL = "mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full,Safe"
+
+
+def _local_mathjax(html_dir):
+    """Copy MathJax (from the jupyter-server-mathjax package) beside the HTML pages, once."""
+    target = Path(html_dir) / "mathjax"
+    if (target / "MathJax.js").exists():
+        return target
+    try:
+        import jupyter_server_mathjax
+    except ImportError as err:
+        raise RuntimeError("offline HTML needs the jupyter-server-mathjax package "
+                           "(in environment.txt): reinstall the environment") from err
+    src = Path(jupyter_server_mathjax.__file__).parent / "static"
+    shutil.copytree(src, target, dirs_exist_ok=True)
+    return target
+
+
+def notebook_title(nb):
+    """The text of a notebook's first level-1 heading (its title), else None."""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            for line in cell.source.splitlines():
+                if line.startswith("# "):
+                    return line[2:].strip()
+    return None
+
+
 def _export_html(nb_path, html_path):
+    """HTML export that needs no network: MathJax from beside the page, no require.js from a
+    CDN (the pages hold no live widgets), titled with the notebook's title."""
     import nbformat
     from nbconvert import HTMLExporter
 
     nb = nbformat.read(str(nb_path), as_version=4)
-    body, _ = HTMLExporter().from_notebook_node(nb)
+    nb.metadata["title"] = notebook_title(nb) or Path(nb_path).stem
+    exporter = HTMLExporter(mathjax_url=MATHJAX_URL)
+    body, _ = exporter.from_notebook_node(nb)
+    body = body.replace(f'<script src="{exporter.require_js_url}"></script>', "")
+    _local_mathjax(Path(html_path).parent)
     Path(html_path).write_text(body)
 
 

@@ -95,7 +95,12 @@ def test_runner_reports_failure_and_writes_the_rest(fake_notebooks, tmp_path):
     assert status["01_good"] is None and status["03_good"] is None
     assert "RuntimeError" in status["02_bad"] and "broken on purpose" in status["02_bad"]
     assert (out / "notebooks" / "03_good.ipynb").exists()
-    assert (out / "html" / "01_good.html").exists()
+    html = (out / "html" / "01_good.html").read_text()
+    import re
+    outside = re.findall(r"<(?:script|link)[^>]*(?:src|href)=[\"']\s*(?:https?:)?//[^\"']*", html)
+    assert not outside, f"the HTML report loads from outside hosts: {outside}"
+    assert "<title>t</title>" in html and reproduce.MATHJAX_URL in html
+    assert (out / "html" / reproduce.MATHJAX_URL.split("?")[0]).exists()
     rows = list(csv.DictReader(open(out / "comparison.csv")))
     assert [(r["notebook"], r["reproduced"]) for r in rows] == [("01_good", "5"), ("03_good", "5")]
 
