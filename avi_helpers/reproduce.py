@@ -26,6 +26,7 @@ numbers are not set beside ours.
 import argparse
 import ast
 import json
+import os
 import shutil
 import sys
 import time
@@ -182,8 +183,24 @@ def _export_html(nb_path, html_path):
     Path(html_path).write_text(body)
 
 
+def _execute(nb, out, params, cwd, progress):
+    """Run one notebook with papermill; return ``(error text or None, seconds, started)``."""
+    import papermill as pm
+
+    started, t0 = now_iso(), time.perf_counter()
+    try:
+        pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name="python3",
+                            cwd=str(cwd), progress_bar=progress)
+        err = None
+    except pm.PapermillExecutionError as exc:
+        err = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
+    except Exception as exc:  # kernel died, bad notebook file, ...
+        err = f"{type(exc).__name__}: {exc}"
+    return err, time.perf_counter() - t0, started
+
+
 def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DIR, html=True,
-        progress=True, log=print):
+        progress=True, log=print, jobs=1):
     """Execute notebooks; return ``{stem: None or error text}``.
 
     Parameters
@@ -194,12 +211,16 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         Parameters injected into every notebook that declares them.
     output_dir : str or Path, optional
         Output root (default ``results/``); passed to the notebooks as ``output_dir``.
+    jobs : int
+        Notebooks executed at once, each in its own kernel (the notebooks are independent).
+        With more than one, progress bars are off and each notebook's report is printed in
+        notebook order once it has finished; outputs are the same as with ``jobs=1``.
     """
-    import papermill as pm
-
     params = dict(params or {})
     if "output_dir" in params:
         raise ValueError("set the output folder with output_dir=..., not as a parameter")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a whole number >= 1, got {jobs!r}")
     notebooks = find_notebooks(selection, notebooks_dir)
     if not notebooks:
         raise ValueError(f"no notebooks found in {notebooks_dir}")
@@ -209,42 +230,54 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         (root / sub).mkdir(exist_ok=True)
     run_id = f"{now_iso()}-{uuid.uuid4().hex[:8]}"
     code = code_provenance()
-    status, manifest = {}, {}
-    for nb in notebooks:
-        out = root / "notebooks" / nb.name
-        p = dict(per_nb[nb], output_dir=str(root))
+    for nb in notebooks:                              # earlier values are never shown as current
         values_file = values_dir / f"{nb.stem}.json"
-        if values_file.exists():                      # never shown as current again
+        if values_file.exists():
             (values_dir / "previous").mkdir(exist_ok=True)
             shutil.move(str(values_file), values_dir / "previous" / values_file.name)
-        log(f"== {nb.stem}  parameters: {p}")
-        started, t0 = now_iso(), time.perf_counter()
-        try:
-            pm.execute_notebook(str(nb), str(out), parameters=p, kernel_name="python3",
-                                cwd=str(Path(notebooks_dir)), progress_bar=progress)
-            status[nb.stem] = None
-            log(f"   ok in {time.perf_counter() - t0:.1f} s")
-        except pm.PapermillExecutionError as err:
-            status[nb.stem] = f"cell {err.exec_count}: {err.ename}: {err.evalue}"
-            log(f"   FAILED in cell {err.exec_count}: {err.ename}: {err.evalue}")
-        except Exception as err:  # kernel died, bad notebook file, ...
-            status[nb.stem] = f"{type(err).__name__}: {err}"
-            log(f"   FAILED: {type(err).__name__}: {err}")
-        overrides = {k: v for k, v in per_nb[nb].items()}
-        prov = dict(code, notebook=nb.stem, run_id=run_id, started=started, finished=now_iso(),
-                    status="ok" if status[nb.stem] is None else "failed",
-                    error=status[nb.stem], parameters=dict(notebook_defaults(nb), **p),
-                    overrides=overrides, configuration=_configuration(overrides),
-                    model_file=_model_file(dict(notebook_defaults(nb), **p)))
-        manifest[nb.stem] = prov
+    tasks = {nb: (nb, root / "notebooks" / nb.name, dict(per_nb[nb], output_dir=str(root)),
+                  Path(notebooks_dir)) for nb in notebooks}
+    results = {}
+    if jobs == 1 or len(notebooks) == 1:
+        for nb in notebooks:
+            log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
+            results[nb] = _execute(*tasks[nb], progress)
+            _report(results[nb], log)
+    else:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        log(f"== {len(notebooks)} notebooks, {min(jobs, len(notebooks))} at a time")
+        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(notebooks)),
+                                    mp_context=mp.get_context("spawn")) as pool:
+            futures = {nb: pool.submit(_execute, *tasks[nb], False) for nb in notebooks}
+            for nb in notebooks:                      # reported in notebook order
+                results[nb] = futures[nb].result()
+                log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
+                _report(results[nb], log)
+    status, manifest = {}, {}
+    for nb in notebooks:
+        out, p = tasks[nb][1], tasks[nb][2]
+        err, _, started = results[nb]
+        status[nb.stem] = err
+        overrides = dict(per_nb[nb])
+        defaults = notebook_defaults(nb)
+        prov = dict(code, notebook=nb.stem, run_id=run_id, started=started,
+                    finished=now_iso() if jobs == 1 else None, status="ok" if err is None else "failed",
+                    error=err, parameters=dict(defaults, **p), overrides=overrides,
+                    configuration=_configuration(overrides), model_file=_model_file(dict(defaults, **p)))
+        values_file = values_dir / f"{nb.stem}.json"
         if values_file.exists():
-            if status[nb.stem] is None:
-                data = load_values(values_file)
+            data = load_values(values_file)
+            prov["finished"] = prov["finished"] or data.get("provenance", {}).get("finished")
+            if err is None:
                 data["provenance"] = dict(data.get("provenance", {}), **prov)
                 values_file.write_text(json.dumps(data, indent=1, allow_nan=True) + "\n")
             else:
                 (values_dir / "failed").mkdir(exist_ok=True)
                 shutil.move(str(values_file), values_dir / "failed" / values_file.name)
+        prov["finished"] = prov["finished"] or now_iso()
+        manifest[nb.stem] = prov
         if out.exists():
             _stamp(out, prov)
             if html:
@@ -260,6 +293,14 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
     return status
 
 
+def _report(result, log):
+    err, seconds, _ = result
+    if err is None:
+        log(f"   ok in {seconds:.1f} s")
+    else:
+        log(f"   FAILED after {seconds:.1f} s: {err}")
+
+
 def main(argv=None):
     """Command-line entry point; returns the exit status (0 all ran, 1 a notebook failed, 2 bad options)."""
     ap = argparse.ArgumentParser(prog="python -m avi_helpers.reproduce", description=__doc__,
@@ -270,10 +311,13 @@ def main(argv=None):
     ap.add_argument("-o", "--output-dir", default=str(RESULTS_DIR.relative_to(REPO_ROOT)),
                     help="output folder (default: results/ in the repository)")
     ap.add_argument("--no-html", action="store_true", help="skip the HTML export")
+    ap.add_argument("-j", "--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                    help="notebooks run at once, one kernel each (default: 2, or 1 on one core)")
     args = ap.parse_args(argv)
     params = {k: parse_value(v) for k, v in args.parameter}
     try:
-        status = run(args.notebooks, params, args.output_dir, html=not args.no_html)
+        status = run(args.notebooks, params, args.output_dir, html=not args.no_html,
+                     jobs=args.jobs, progress=args.jobs == 1)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

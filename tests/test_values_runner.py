@@ -206,3 +206,18 @@ def test_runner_records_model_file_hash(tmp_path):
     prov = json.loads((out / "values" / "01_m.json").read_text())["provenance"]
     assert prov["model_file"] == {"path": str(model), "sha256": hashlib.sha256(model.read_bytes()).hexdigest()}
     assert prov["configuration"].startswith("non-default: model_path=")
+
+
+def test_parallel_run_matches_serial(fake_notebooks, tmp_path):
+    logs = {1: [], 2: []}
+    got = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        status = reproduce.run(params={"x": 3}, output_dir=out, notebooks_dir=fake_notebooks,
+                               html=False, progress=False, log=logs[jobs].append, jobs=jobs)
+        got[jobs] = (status, [(r["notebook"], r["reproduced"]) for r in csv.DictReader(open(out / "comparison.csv"))])
+    assert got[1] == got[2] and "broken on purpose" in got[2][0]["02_bad"]
+    order = [ln.split()[1] for ln in logs[2] if "parameters:" in ln]
+    assert order == ["01_good", "02_bad", "03_good"]
+    with pytest.raises(ValueError, match="jobs must be"):
+        reproduce.run(output_dir=tmp_path / "x", notebooks_dir=fake_notebooks, jobs=0)
