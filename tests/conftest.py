@@ -18,7 +18,7 @@ def default_run(tmp_path_factory):
     that need one (the baseline, determinism and provenance tests): the output folder."""
     out = tmp_path_factory.mktemp("default_run")
     status = reproduce.run(None, params={}, output_dir=out, html=False, progress=False,
-                           log=lambda *a: None)
+                           log=lambda *a: None, jobs=2)
     failed = {k: v for k, v in status.items() if v}
     assert not failed, f"notebooks failed in the default run: {failed}"
     return out
