@@ -10,14 +10,21 @@ export OMP_NUM_THREADS ?= 1
 export JUPYTER_PREFER_ENV_PATH := 1
 export PYDEVD_DISABLE_FILE_VALIDATION := 1
 
-.PHONY: reproduce test bless lab bench env clean
+.PHONY: reproduce test bless lab bench env clean git-filter
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r environment.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
+	$(MAKE) --no-print-directory git-filter
 	touch $(STAMP)
+
+# git stores notebooks stripped of outputs (see .gitattributes), whatever JupyterLab saved.
+git-filter:
+	if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
+	  git config filter.nbstripout.clean "'$(CURDIR)/$(BIN)/nbstripout' --keep-id"; \
+	  git config filter.nbstripout.smudge cat; fi
 
 env: $(STAMP)
 
@@ -25,7 +32,7 @@ reproduce: $(STAMP)
 	$(BIN)/python -m avi_helpers.reproduce $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests --nbval --nbval-current-env notebooks
+	$(BIN)/python -m pytest -q tests --nbval-lax --nbval-current-env notebooks
 
 # After a deliberate change that moves reproduced numbers: rerun every notebook in the paper's
 # configuration and rewrite data/baseline/ from it, printing what moved.
@@ -34,8 +41,12 @@ bless: $(STAMP)
 	$(BIN)/python -m avi_helpers.reproduce --no-html -o results/bless
 	$(BIN)/python -m avi_helpers.baseline bless results/bless/values
 
+# JupyterLab on notebooks/ with the project's environment first on PATH (so `!python` and
+# `!pip` in a cell are the project's); notebooks run here write to results/lab/ unless their
+# output_dir is set to something else than the default.
 lab: $(STAMP)
-	$(BIN)/jupyter lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
+	PATH="$(CURDIR)/$(BIN):$$PATH" AVI_REPRO_INTERACTIVE_OUTPUT=results/lab \
+	  $(BIN)/jupyter lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

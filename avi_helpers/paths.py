@@ -1,5 +1,6 @@
 """Repository, data and output folders, located from this file (never from the working directory)."""
 
+import os
 from pathlib import Path
 
 __all__ = ["REPO_ROOT", "DATA_DIR", "NOTEBOOKS_DIR", "RESULTS_DIR", "output_dirs", "paper_number"]
@@ -18,8 +19,14 @@ def output_dirs(output_dir=None):
     output_dir : str or Path, optional
         Root of the outputs; relative paths are taken from the repository root so that a
         notebook run from any working directory writes to the same place. Default
-        ``results/``.
+        ``results/``. When the environment variable ``AVI_REPRO_INTERACTIVE_OUTPUT`` is set
+        (``make lab`` sets it to ``results/lab``), the default ``"results"`` is replaced by it,
+        so that an interactive run does not overwrite the outputs of ``make reproduce``;
+        any other ``output_dir`` is used as given.
     """
+    interactive = os.environ.get("AVI_REPRO_INTERACTIVE_OUTPUT")
+    if interactive and (output_dir is None or Path(output_dir) in (Path("results"), RESULTS_DIR)):
+        output_dir = interactive
     root = Path(output_dir) if output_dir is not None else RESULTS_DIR
     if not root.is_absolute():
         root = REPO_ROOT / root

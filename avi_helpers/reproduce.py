@@ -189,8 +189,11 @@ def _execute(nb, out, params, cwd, progress):
 
     started, t0 = now_iso(), time.perf_counter()
     try:
+        # the kernel's own log stays at errors: its start-up notice about local TCP
+        # transport is noise in a headless run (notebook output and warnings are unaffected)
         pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name="python3",
-                            cwd=str(cwd), progress_bar=progress)
+                            cwd=str(cwd), progress_bar=progress,
+                            extra_arguments=["--IPKernelApp.log_level=ERROR"])
         err = None
     except pm.PapermillExecutionError as exc:
         err = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"

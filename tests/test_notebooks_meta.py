@@ -2,10 +2,26 @@
 
 import json
 import re
+import subprocess
 
 import pytest
 
-from avi_helpers.paths import NOTEBOOKS_DIR
+from avi_helpers.paths import NOTEBOOKS_DIR, REPO_ROOT
+
+
+def committed_form(path):
+    """The notebook as git would commit it: through the clean filter that .gitattributes
+    names, when that filter is set up (``make`` does), else the file as it is."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True, text=True)
+
+    attr = git("check-attr", "filter", "--", str(path.relative_to(REPO_ROOT))).stdout.strip()
+    name = attr.rsplit(": ", 1)[-1] if attr else ""
+    clean = git("config", "--get", f"filter.{name}.clean").stdout.strip() if name not in ("", "unspecified", "unset") else ""
+    if not clean:
+        return json.loads(path.read_text())
+    out = subprocess.run(clean, shell=True, input=path.read_bytes(), capture_output=True, check=True)
+    return json.loads(out.stdout)
 
 NOTEBOOKS = sorted(NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
 EXPECTED = ["01_modal_theory", "02_truncation_pitfalls", "03_engine_model", "04_controller_design",
@@ -21,7 +37,7 @@ def test_expected_notebooks_exist():
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_conventions(path):
-    nb = json.loads(path.read_text())
+    nb = committed_form(path)
     cells = nb["cells"]
     assert nb["metadata"]["kernelspec"]["name"] == "python3"
     for c in cells:

@@ -221,3 +221,13 @@ def test_parallel_run_matches_serial(fake_notebooks, tmp_path):
     assert order == ["01_good", "02_bad", "03_good"]
     with pytest.raises(ValueError, match="jobs must be"):
         reproduce.run(output_dir=tmp_path / "x", notebooks_dir=fake_notebooks, jobs=0)
+
+
+def test_interactive_output_folder(monkeypatch, tmp_path):
+    from avi_helpers.paths import RESULTS_DIR, output_dirs
+
+    monkeypatch.setenv("AVI_REPRO_INTERACTIVE_OUTPUT", str(tmp_path / "lab"))
+    assert output_dirs("results")[0] == tmp_path / "lab" and output_dirs()[0] == tmp_path / "lab"
+    assert output_dirs(tmp_path / "mine")[0] == tmp_path / "mine"
+    monkeypatch.delenv("AVI_REPRO_INTERACTIVE_OUTPUT")
+    assert output_dirs("results")[0] == RESULTS_DIR
