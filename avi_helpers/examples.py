@@ -8,12 +8,23 @@ import scipy.linalg as sla
 
 from .modal import MechanicalSystem, check_finite
 
-__all__ = ["isolator_example", "two_dof_ss", "PAPER_EQ27", "EQ27_READING"]
+__all__ = ["isolator_example", "ISOLATOR_REFERENCE", "two_dof_ss", "PAPER_EQ27", "EQ27_READING",
+           "EQ27_ALTERNATIVE"]
 
 #: Eq. (27) as printed: [m1, c1, k1], [m2, c2, k2] (the paper labels the second row "c1 k1").
 PAPER_EQ27 = {"m1": 1.0, "c1": 0.1, "k1": 1.0, "m2": 10.0, "c2": 0.0315, "k2": 10.0}
-#: The reading of eq. (27) used in notebook 02: k2 = 100 instead of 10 (see that notebook).
-EQ27_READING = dict(PAPER_EQ27, k2=100.0)
+#: The reading of eq. (27) that reproduces eqs. (28)-(30): m2 = 1 kg instead of 10 (notebook 02
+#: finds it by changing each printed number in turn, then all six together).
+EQ27_READING = dict(PAPER_EQ27, m2=1.0)
+#: The reading found by changing k2 alone: it fits eq. (30) less well (0.35 %) and gives mode 2
+#: a tenth of the damping that eq. (28) implies; kept for comparison.
+EQ27_ALTERNATIVE = dict(PAPER_EQ27, k2=100.0)
+
+
+#: The worked example of notebook 01 (its default parameters); the notebook's statements specific
+#: to this example are asserted only for these values.
+ISOLATOR_REFERENCE = {"m_machine": 20.0, "k_stage": 1.0e5, "c_stage": 60.0, "zeta_receiver": 0.02,
+                      "asymmetry": 0.15}
 
 
 def isolator_example(m_machine=20.0, k_support=2.0e4, k_stage=1.0e5, c_stage=60.0,

@@ -60,7 +60,7 @@ def test_balanced_truncation_bound_eq33(kwargs):
     bt = red.balanced_truncation(g, **kwargs)
     diff = control.ss(g) - bt.sys
     assert bt.error == pytest.approx(red.hinf_norm(diff), rel=1e-8)
-    assert bt.error <= bt.bound
+    assert bt.error <= bt.bound * (1 + 1e-9)   # the bound is attained when one HSV is eliminated
     assert bt.bound == pytest.approx(2 * bt.hsv[bt.eliminated].sum())
     assert bt.sys.nstates == 4 - bt.eliminated.size
 
