@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import least_squares, minimize_scalar
 
-from .examples import PAPER_EQ27, two_dof_ss
+from .examples import two_dof_ss
 from .realization import ModalForm
 from .reduction import balanced_realization, balanced_truncation, hinf_norm, modal_truncation
 
@@ -35,10 +35,6 @@ __all__ = ["EQ27_NAMES", "hsv_fast", "hsv_misfit", "ParameterScan", "scan_eq27",
 
 #: The six numbers of eq. (27), in the order printed.
 EQ27_NAMES = ("m1", "c1", "k1", "m2", "c2", "k2")
-
-#: Half a unit of the last printed digit of eqs. (28)-(30) (four decimals).
-PRINTED_HALF_DIGIT = 0.5e-4
-
 
 def _diff(g1, g2):
     with warnings.catch_warnings():
