@@ -160,13 +160,28 @@ def test_off_node_bushing_refused(params):
         build_engine_model(p)
 
 
-def test_stored_calibration_reproduces_its_engine_modes(params, flex):
-    """The stored calibrated stiffnesses give the stored fitted engine frequencies (no silent drift)."""
-    from avi_helpers.engine.calibration import engine_mode_frequencies
-    stored = plain(params)["calibration"]["result"]["f_model_hz"]
-    np.testing.assert_allclose(engine_mode_frequencies(flex), stored, rtol=2e-3)
-    target = plain(params)["calibration"]["targets_hz"]
-    assert np.max(np.abs(np.array(stored) / np.array(target) - 1)) < 0.15
+def test_per_mode_modal_damping_of_the_subframe(params, flex):
+    """Each flexible subframe coordinate carries 2 zeta_j omega_j of its own ratio (one per mode)."""
+    from avi_helpers.engine import modal_damping
+    z = np.asarray(plain(params)["subframe"]["zeta_flex"], float)
+    assert z.shape == (24,)
+    cs = np.diag(flex.assembly.C_s)[flex.flex_dofs]
+    np.testing.assert_allclose(cs, 2 * z * flex.basis.omega_flex, rtol=1e-12)
+    assert modal_damping(0.03, 4).tolist() == [0.03] * 4
+    assert modal_damping([0.01, 0.02], 3, beyond=0.05).tolist() == [0.01, 0.02, 0.05]
+    with pytest.raises(ValueError, match="zeta_flex_beyond"):
+        modal_damping([0.01, 0.02], 3)
+    with pytest.raises(ValueError, match=r"zeta_flex\.1"):
+        modal_damping([0.01, -0.02], 2)
+
+
+def test_feasible_order_clips_to_what_the_modes_allow(flex):
+    from avi_helpers.engine.analysis import feasible_order
+    mf = ModalForm(first_order_ss(flex.system, "force"))
+    w = 2 * np.pi * np.geomspace(1, 3000, 400)
+    assert feasible_order(mf, w, 8) == (8, 10, "")
+    order, n_cand, note = feasible_order(mf, w, 8, n_candidates=3)
+    assert order <= 6 and n_cand == 3 and "not possible" in note
 
 
 def test_dominant_mode_selection_is_best_among_candidates(flex):

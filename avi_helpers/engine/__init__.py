@@ -6,7 +6,7 @@ subpackage builds a model with the same structure from ``data/engine_parameters.
 ``subframe``     3-D beam-frame FE model of a ladder subframe; Craig-Bampton reduction
 ``bushings``     6-DOF spring-dampers; progressive static curves (Fig. 2)
 ``assembly``     rigid bodies, assembly, static equilibrium under gravity (Newton), linearisation
-``calibration``  engine-mount stiffness fitted to Table 1's engine rigid-body modes
+``updating``     model updating: bounded least-squares fit of the physical parameters to Table 1
 ``classify``     mode character (E / TR / SF; RB / GF / LF) from modal energies
 ``analysis``     FRFs, flexible-vs-rigid differences, dominant modes, pole/zero cancellation
 
@@ -25,7 +25,8 @@ from .assembly import Assembly, Equilibrium, RigidBody, assemble, linearise, sol
 from .bushings import make_bushing
 from .subframe import SubframeBasis, build_frame, subframe_basis
 
-__all__ = ["PARAMETERS_FILE", "TABLE1_FILE", "load_parameters", "load_table1", "plain", "set_value", "EngineModel",
+__all__ = ["PARAMETERS_FILE", "TABLE1_FILE", "load_parameters", "load_table1", "plain", "set_value",
+           "modal_damping", "EngineModel",
            "build_engine_model", "engine_plants"]
 
 PARAMETERS_FILE = DATA_DIR / "engine_parameters.json"
@@ -109,6 +110,37 @@ def _number(x, key, positive=False, nonneg=False):
     if nonneg and v < 0:
         raise ValueError(f"{key} must be non-negative, got {v}")
     return v
+
+
+def modal_damping(zeta_flex, n_flex, beyond=None):
+    """Modal damping ratios of ``n_flex`` flexible subframe modes from the parameter file.
+
+    Parameters
+    ----------
+    zeta_flex : float or list of float
+        One ratio for every flexible mode, or one per mode in ascending order of the free
+        subframe's natural frequency (the fitted model has one per mode).
+    n_flex : int
+        Number of flexible modes of the basis.
+    beyond : float, optional
+        The ratio of the modes beyond the list (``subframe.zeta_flex_beyond``); required
+        when the list is shorter than ``n_flex`` (e.g. the converged reference with every FE
+        mode).
+
+    Returns
+    -------
+    ndarray, shape (n_flex,)
+    """
+    if np.ndim(zeta_flex) == 0:
+        return np.full(n_flex, _number(zeta_flex, "subframe.zeta_flex", nonneg=True))
+    z = [_number(x, f"subframe.zeta_flex.{i}", nonneg=True) for i, x in enumerate(zeta_flex)]
+    if n_flex > len(z):
+        if beyond is None:
+            raise ValueError(f"subframe.zeta_flex lists {len(z)} modal damping ratios but the "
+                             f"basis has {n_flex} flexible modes and subframe.zeta_flex_beyond "
+                             "is not given")
+        z += [_number(beyond, "subframe.zeta_flex_beyond", nonneg=True)] * (n_flex - len(z))
+    return np.asarray(z[:n_flex], float)
 
 
 def _bodies(pv):
@@ -219,7 +251,8 @@ def build_engine_model(params=None, subframe="flexible", n_flex=24, method="crai
     try:
         pv = plain(params)
         g = _number(pv["gravity"], "gravity", nonneg=True)
-        zeta = _number(pv["subframe"]["zeta_flex"], "subframe.zeta_flex", nonneg=True)
+        zeta_spec = pv["subframe"]["zeta_flex"]
+        beyond = pv["subframe"].get("zeta_flex_beyond")
         bodies = _bodies(pv)
         bushings = {nm: make_bushing(nm, spec) for nm, spec in pv["bushings"].items()}
         fe = build_frame(pv["subframe"])
@@ -233,6 +266,7 @@ def build_engine_model(params=None, subframe="flexible", n_flex=24, method="crai
     elif residual is not None:
         raise ValueError(f"residual must be 'actuator' or None, got {residual!r}")
     basis = subframe_basis(fe, n_flex=n_flex, method=method, n_fixed=n_fixed, attachment=load)
+    zeta = modal_damping(zeta_spec, len(basis.omega_flex), beyond)
     asm = assemble(bodies, basis, bushings, g=g, zeta_flex=zeta, actuator=pv["actuator"])
     eq = solve_equilibrium(asm)
     M, C, K, q, v, k, c = linearise(asm, eq)

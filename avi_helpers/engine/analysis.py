@@ -12,7 +12,7 @@ from ..reduction import balanced_truncation, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
 from . import build_engine_model, plain, set_value
 
-__all__ = ["frf", "max_rel_diff", "select_dominant_modes", "mode_direction",
+__all__ = ["frf", "max_rel_diff", "feasible_order", "select_dominant_modes", "mode_direction",
            "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
            "balanced_reduction", "dominant_sweep"]
 
@@ -29,6 +29,47 @@ def max_rel_diff(h_ref, h, f_hz, band=(20.0, 1000.0)):
     d = np.abs(np.asarray(h) - np.asarray(h_ref))[sel] / np.abs(np.asarray(h_ref))[sel]
     i = int(np.argmax(d))
     return float(d[i]), float(f_hz[sel][i])
+
+
+def feasible_order(mf, w, n_states, n_candidates=10):
+    """The reduction order closest to ``n_states`` that a subset of the leading modes can have.
+
+    A subset of the ``n_candidates`` modes with the largest peak contribution (a complex
+    mode has two states, a real pole one) must leave at least one mode out, and a balanced
+    truncation must have fewer states than the model. Returns the largest feasible order
+    ``<= n_states`` (or the smallest feasible one if none is that small), the number of
+    candidates actually available, and a note (empty if nothing was clipped). The modes are
+    ranked on the grid ``w`` (rad/s) as :func:`select_dominant_modes` ranks them.
+
+    Returns
+    -------
+    order : int
+    n_cand : int
+    note : str
+    """
+    from itertools import combinations
+    n_states, n_candidates = int(n_states), int(n_candidates)
+    if n_states < 1 or n_candidates < 1:
+        raise ValueError(f"n_states and n_candidates must be >= 1, got {n_states}, {n_candidates}")
+    size = [mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes)]
+    if mf.n_modes < 2:
+        raise ValueError("the model has a single mode: there is nothing to truncate")
+    n_cand = min(n_candidates, mf.n_modes)
+    peaks = np.abs(mf.frf(np.asarray(w, float), per_mode=True)).max(axis=1)
+    cand = np.argsort(-peaks)[:n_cand]
+    total = sum(size)
+    sums = {sum(size[i] for i in sub) for k in range(1, n_cand + 1)
+            for sub in combinations(cand, k) if k < mf.n_modes}
+    sums = sorted(s for s in sums if s < total)
+    below = [s for s in sums if s <= n_states]
+    order = below[-1] if below else sums[0]
+    notes = []
+    if n_cand < n_candidates:
+        notes.append(f"{n_candidates} candidate modes requested, the model has {mf.n_modes}: using {n_cand}")
+    if order != n_states:
+        notes.append(f"reduction order {n_states} is not possible for this model (it has {total} states; "
+                     f"subsets of its {n_cand} leading modes have {sums} states): using {order}")
+    return order, n_cand, "; ".join(notes)
 
 
 def select_dominant_modes(mf, w, n_states=8, criterion="eq14", n_candidates=10):

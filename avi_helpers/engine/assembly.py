@@ -141,8 +141,9 @@ def assemble(bodies, basis, bushings, g=9.81, zeta_flex=0.0, actuator="B1"):
         sit at the subframe node of the same name.
     g : float
         Gravitational acceleration (m/s^2), along ``-z``.
-    zeta_flex : float
-        Modal damping ratio of the subframe's flexible modes (an explicit assumption).
+    zeta_flex : float or (n_flex,) array_like
+        Modal damping ratio of the subframe's flexible modes: one for all, or one per mode
+        (in the order of ``basis.omega_flex``).
     actuator : str
         The bushing replaced by actuator + passive stage; its local x axis is the actuator
         direction.
@@ -163,7 +164,8 @@ def assemble(bodies, basis, bushings, g=9.81, zeta_flex=0.0, actuator="B1"):
     C_s = np.zeros((n, n))
     K_s[np.ix_(dofs["subframe"], dofs["subframe"])] = basis.K
     cs = np.zeros(n_sf)
-    cs[6:] = 2 * zeta_flex * basis.omega_flex
+    zf = np.broadcast_to(np.asarray(zeta_flex, float), basis.omega_flex.shape)
+    cs[6:] = 2 * zf * basis.omega_flex
     C_s[dofs["subframe"], dofs["subframe"]] = cs
 
     def point_map(body, b):
