@@ -12,7 +12,7 @@ from ..reduction import balanced_truncation, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
 from . import build_engine_model, plain, set_value
 
-__all__ = ["frf", "max_rel_diff", "feasible_order", "select_dominant_modes", "mode_direction",
+__all__ = ["frf", "max_rel_diff", "damping_shares", "feasible_order", "select_dominant_modes", "mode_direction",
            "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
            "balanced_reduction", "dominant_sweep"]
 
@@ -29,6 +29,33 @@ def max_rel_diff(h_ref, h, f_hz, band=(20.0, 1000.0)):
     d = np.abs(np.asarray(h) - np.asarray(h_ref))[sel] / np.abs(np.asarray(h_ref))[sel]
     i = int(np.argmax(d))
     return float(d[i]), float(f_hz[sel][i])
+
+
+def damping_shares(model, n_modes=12):
+    """Each damper's share of the damping ratio of the lowest undamped modes.
+
+    For an undamped mode ``x_r`` (mass-normalised, ``K x = w^2 M x``) the damping ratio of
+    light, proportional-looking damping is ``zeta_r ~ x_r^T C x_r / (2 w_r)``; ``C`` is the sum
+    of the bushings' ``L_b^T diag(c_b) L_b`` and the subframe's modal damping, so the ratio
+    splits into one share per damper.
+
+    Returns
+    -------
+    list of dict
+        Per mode: ``f_hz`` (undamped), ``zeta`` (sum of the shares) and ``shares`` (damper
+        name, or ``"subframe modal"``, -> its part of zeta).
+    """
+    asm = model.assembly
+    lam, X = sla.eigh(model.system.K, model.system.M)
+    parts = {nm: asm.L[nm].T @ (b.c[:, None] * asm.L[nm]) for nm, b in asm.bushings.items()}
+    parts["subframe modal"] = asm.C_s
+    out = []
+    for r in range(min(int(n_modes), len(lam))):
+        w = np.sqrt(lam[r])
+        x = X[:, r]
+        sh = {nm: float(x @ C @ x / (2 * w)) for nm, C in parts.items()}
+        out.append({"f_hz": float(w / (2 * np.pi)), "zeta": float(sum(sh.values())), "shares": sh})
+    return out
 
 
 def feasible_order(mf, w, n_states, n_candidates=10):

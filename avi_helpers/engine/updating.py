@@ -33,9 +33,10 @@ change is recorded in the fit report. A change of a mode's classified group make
 jump, which can stop a round of the optimiser early; it is then restarted from its end point.
 
 The optimiser is :func:`scipy.optimize.least_squares` (trust-region reflective, bounds)
-in the logarithms of the parameters. ``python -m avi_helpers.engine.updating`` (``make
-calibrate``) reruns the fit from the nominal start and rewrites the parameter file and
-the fit report ``data/engine_fit_report.json``.
+in the logarithms of the parameters. :func:`calibrate` runs it from the nominal start and
+from the documented alternative starts of the parameter file and keeps the lowest cost.
+``python -m avi_helpers.engine.updating`` (``make calibrate``) reruns that whole fit and
+rewrites the parameter file and the fit report ``data/engine_fit_report.json``.
 """
 
 import copy
@@ -51,7 +52,7 @@ from . import PARAMETERS_FILE, build_engine_model, load_parameters, load_table1,
 
 __all__ = ["FIT_REPORT_FILE", "GROUPS", "FitParameter", "fit_parameters", "apply_parameters",
            "table_groups", "model_poles", "pair_modes", "Evaluation", "evaluate",
-           "residual_vector", "fit", "FitResult", "write_fit", "load_fit_report",
+           "residual_vector", "fit", "FitResult", "calibrate", "write_fit", "load_fit_report",
            "group_statistics", "main"]
 
 FIT_REPORT_FILE = DATA_DIR / "engine_fit_report.json"
@@ -490,6 +491,8 @@ class FitResult:
         At the fitted values.
     free : list of str
         Names of the parameters that were free.
+    starts : list of dict
+        Filled by :func:`calibrate`: the outcome of every start.
     """
 
     params: dict
@@ -505,6 +508,7 @@ class FitResult:
     pairing_changes: list
     evaluation: Evaluation
     free: list
+    starts: list = field(default_factory=list)
 
 
 def fit(params=None, start="nominal", free=None, max_nfev=None, ftol=1e-6, xtol=1e-6,
@@ -627,6 +631,47 @@ def fit(params=None, start="nominal", free=None, max_nfev=None, ftol=1e-6, xtol=
                      state["changes"], ev, free)
 
 
+def calibrate(params=None, verbose=0, table=None):
+    """The whole model-updating fit: from the nominal start and from each documented alternative start.
+
+    The cost has local minima (the pairing by group and rank is discrete, and the engine's
+    mode shapes reorder with the mount stiffnesses), so the fit is run from the nominal
+    values and from each start listed in ``model_updating.alternative_starts`` (each a few
+    parameters changed from nominal, with the reason); the result with the lowest cost is
+    returned, with every start's outcome in ``result.starts``.
+
+    Returns
+    -------
+    FitResult
+        The best fit; its ``starts`` attribute lists ``{"name", "changes", "cost", "nfev",
+        "seconds", "message"}`` for every start, its ``seconds`` the wall time of all of them.
+    """
+    t0 = time.perf_counter()
+    params = load_parameters() if params is None else params
+    fitp = fit_parameters(params)
+    names = [fp.name for fp in fitp]
+    x_nom = np.array([fp.nominal for fp in fitp])
+    starts = [{"name": "nominal", "changes": {}}]
+    for st in params["model_updating"].get("alternative_starts", []):
+        starts.append({"name": st["name"], "changes": dict(st["values"])})
+    best, log = None, []
+    for st in starts:
+        x0 = x_nom.copy()
+        for k, v in st["changes"].items():
+            if k not in names:
+                raise ValueError(f"alternative start {st['name']!r}: unknown parameter {k!r}")
+            x0[names.index(k)] = float(v)
+        res = fit(params, start=x0, verbose=verbose, table=table)
+        log.append({"name": st["name"], "changes": st["changes"], "cost_start": res.cost0,
+                    "cost": res.cost, "nfev": res.nfev, "njev": res.njev,
+                    "seconds": res.seconds, "message": res.message})
+        if best is None or res.cost < best.cost:
+            best = res
+    best.starts = log
+    best.seconds = time.perf_counter() - t0
+    return best
+
+
 def group_statistics(ev, table=None):
     """Median and largest ``|f / f_T1 - 1|`` and largest ``|d zeta|`` (points) per sub-group.
 
@@ -672,7 +717,7 @@ def _report(result, table):
             "cost_start": result.cost0, "cost": result.cost, "nfev": result.nfev,
             "njev": result.njev, "model_builds": result.nfev + result.njev * (1 + len(result.free)),
             "seconds": result.seconds, "status": result.status, "message": result.message,
-            "free": result.free, "at_bounds": at_bound,
+            "free": result.free, "at_bounds": at_bound, "starts": result.starts,
             "pairing_changes": result.pairing_changes,
             "residual": ev.residual.tolist(),
             "residual_parts": {k: [s.start, s.stop] for k, s in ev.parts.items()},
@@ -701,15 +746,20 @@ def load_fit_report(path=None):
 
 
 def main(argv=None):
-    """``python -m avi_helpers.engine.updating``: refit from the nominal start, rewrite both files."""
+    """``python -m avi_helpers.engine.updating``: refit (nominal and alternative starts), rewrite both files."""
     import argparse
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-nfev", type=int, default=None, help="cost-evaluation budget")
     ap.add_argument("--dry-run", action="store_true", help="fit but write nothing")
     a = ap.parse_args(argv)
-    res = fit(load_parameters(), start="nominal", max_nfev=a.max_nfev, verbose=1)
-    print(f"cost {res.cost0:.4g} -> {res.cost:.4g}; {res.nfev} evaluations, {res.njev} Jacobians, "
-          f"{res.seconds:.0f} s; {res.message}")
+    if a.max_nfev is None:
+        res = calibrate(load_parameters(), verbose=1)
+        for st in res.starts:
+            print(f"start {st['name']!r}: cost {st['cost_start']:.4g} -> {st['cost']:.4g}, {st['nfev']} evaluations, "
+                  f"{st['seconds']:.0f} s; {st['message']}")
+    else:
+        res = fit(load_parameters(), start="nominal", max_nfev=a.max_nfev, verbose=1)
+    print(f"best: cost {res.cost0:.4g} -> {res.cost:.4g}; {res.seconds:.0f} s in all")
     for g, s in group_statistics(res.evaluation).items():
         print(f"  {g:8s} median {100 * s['median_rel_err']:.1f} %, max {100 * s['max_rel_err']:.1f} %"
               + ("" if s["max_damping_err_pts"] is None else
