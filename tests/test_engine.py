@@ -163,15 +163,15 @@ def test_off_node_bushing_refused(params):
 def test_per_mode_modal_damping_of_the_subframe(params, flex):
     """Each flexible subframe coordinate carries 2 zeta_j omega_j of its own ratio (one per mode)."""
     from avi_helpers.engine import modal_damping
-    z = np.asarray(plain(params)["subframe"]["zeta_flex"], float)
+    z = np.asarray(plain(params)["subframe"]["zeta_flex_modes"], float)
     assert z.shape == (24,)
     cs = np.diag(flex.assembly.C_s)[flex.flex_dofs]
     np.testing.assert_allclose(cs, 2 * z * flex.basis.omega_flex, rtol=1e-12)
     assert modal_damping(0.03, 4).tolist() == [0.03] * 4
     assert modal_damping([0.01, 0.02], 3, beyond=0.05).tolist() == [0.01, 0.02, 0.05]
-    with pytest.raises(ValueError, match="zeta_flex_beyond"):
+    with pytest.raises(ValueError, match="no ratio for the rest"):
         modal_damping([0.01, 0.02], 3)
-    with pytest.raises(ValueError, match=r"zeta_flex\.1"):
+    with pytest.raises(ValueError, match=r"zeta_flex_modes\.1"):
         modal_damping([0.01, -0.02], 2)
 
 
@@ -205,3 +205,16 @@ def test_dominant_mode_selection_is_best_among_candidates(flex):
                 continue
             trial = [r for r in keep if r != out] + [new]
             assert np.abs(total - T[trial].sum(axis=0)).max() >= score - 1e-12
+
+
+def test_reassembly_on_the_nominal_basis_keeps_the_per_mode_damping(params, flex):
+    """Reassembling on the model's own basis with a scalar ratio keeps the basis's per-mode ratios."""
+    from avi_helpers.engine.assembly import assemble, linearise, solve_equilibrium
+    from avi_helpers.engine.bushings import make_bushing
+    pv = plain(params)
+    asm0 = flex.assembly
+    bushings = {nm: make_bushing(nm, spec) for nm, spec in pv["bushings"].items()}
+    asm = assemble(asm0.bodies, flex.basis, bushings, g=pv["gravity"], zeta_flex=0.05,
+                   actuator=asm0.actuator)
+    M, C, K, q, v, k, c = linearise(asm, solve_equilibrium(asm))
+    np.testing.assert_allclose(C, flex.system.C, rtol=1e-12, atol=1e-12 * np.abs(C).max())

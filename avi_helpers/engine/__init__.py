@@ -119,13 +119,13 @@ def modal_damping(zeta_flex, n_flex, beyond=None):
     ----------
     zeta_flex : float or list of float
         One ratio for every flexible mode, or one per mode in ascending order of the free
-        subframe's natural frequency (the fitted model has one per mode).
+        subframe's natural frequency (``subframe.zeta_flex_modes``: the fitted model has one
+        per mode).
     n_flex : int
         Number of flexible modes of the basis.
     beyond : float, optional
-        The ratio of the modes beyond the list (``subframe.zeta_flex_beyond``); required
-        when the list is shorter than ``n_flex`` (e.g. the converged reference with every FE
-        mode).
+        The ratio of the modes beyond the list (``subframe.zeta_flex``); required when the
+        list is shorter than ``n_flex`` (e.g. the converged reference with every FE mode).
 
     Returns
     -------
@@ -133,13 +133,13 @@ def modal_damping(zeta_flex, n_flex, beyond=None):
     """
     if np.ndim(zeta_flex) == 0:
         return np.full(n_flex, _number(zeta_flex, "subframe.zeta_flex", nonneg=True))
-    z = [_number(x, f"subframe.zeta_flex.{i}", nonneg=True) for i, x in enumerate(zeta_flex)]
+    z = [_number(x, f"subframe.zeta_flex_modes.{i}", nonneg=True) for i, x in enumerate(zeta_flex)]
     if n_flex > len(z):
         if beyond is None:
-            raise ValueError(f"subframe.zeta_flex lists {len(z)} modal damping ratios but the "
-                             f"basis has {n_flex} flexible modes and subframe.zeta_flex_beyond "
-                             "is not given")
-        z += [_number(beyond, "subframe.zeta_flex_beyond", nonneg=True)] * (n_flex - len(z))
+            raise ValueError(f"subframe.zeta_flex_modes lists {len(z)} modal damping ratios but "
+                             f"the basis has {n_flex} flexible modes and no ratio for the rest "
+                             "is given")
+        z += [_number(beyond, "subframe.zeta_flex", nonneg=True)] * (n_flex - len(z))
     return np.asarray(z[:n_flex], float)
 
 
@@ -251,8 +251,8 @@ def build_engine_model(params=None, subframe="flexible", n_flex=24, method="crai
     try:
         pv = plain(params)
         g = _number(pv["gravity"], "gravity", nonneg=True)
-        zeta_spec = pv["subframe"]["zeta_flex"]
-        beyond = pv["subframe"].get("zeta_flex_beyond")
+        zeta_all = _number(pv["subframe"]["zeta_flex"], "subframe.zeta_flex", nonneg=True)
+        zeta_modes = pv["subframe"].get("zeta_flex_modes")
         bodies = _bodies(pv)
         bushings = {nm: make_bushing(nm, spec) for nm, spec in pv["bushings"].items()}
         fe = build_frame(pv["subframe"])
@@ -266,7 +266,9 @@ def build_engine_model(params=None, subframe="flexible", n_flex=24, method="crai
     elif residual is not None:
         raise ValueError(f"residual must be 'actuator' or None, got {residual!r}")
     basis = subframe_basis(fe, n_flex=n_flex, method=method, n_fixed=n_fixed, attachment=load)
-    zeta = modal_damping(zeta_spec, len(basis.omega_flex), beyond)
+    basis.zeta = modal_damping(zeta_all if zeta_modes is None else zeta_modes,
+                               len(basis.omega_flex), beyond=zeta_all)
+    zeta = basis.zeta
     asm = assemble(bodies, basis, bushings, g=g, zeta_flex=zeta, actuator=pv["actuator"])
     eq = solve_equilibrium(asm)
     M, C, K, q, v, k, c = linearise(asm, eq)

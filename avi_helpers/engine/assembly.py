@@ -143,7 +143,9 @@ def assemble(bodies, basis, bushings, g=9.81, zeta_flex=0.0, actuator="B1"):
         Gravitational acceleration (m/s^2), along ``-z``.
     zeta_flex : float or (n_flex,) array_like
         Modal damping ratio of the subframe's flexible modes: one for all, or one per mode
-        (in the order of ``basis.omega_flex``).
+        (in the order of ``basis.omega_flex``). Used only when the basis carries no ratios
+        of its own (``basis.zeta``, set from the parameter file by
+        :func:`~avi_helpers.engine.build_engine_model`), which take precedence.
     actuator : str
         The bushing replaced by actuator + passive stage; its local x axis is the actuator
         direction.
@@ -164,7 +166,8 @@ def assemble(bodies, basis, bushings, g=9.81, zeta_flex=0.0, actuator="B1"):
     C_s = np.zeros((n, n))
     K_s[np.ix_(dofs["subframe"], dofs["subframe"])] = basis.K
     cs = np.zeros(n_sf)
-    zf = np.broadcast_to(np.asarray(zeta_flex, float), basis.omega_flex.shape)
+    own = getattr(basis, "zeta", None)
+    zf = np.broadcast_to(np.asarray(zeta_flex if own is None else own, float), basis.omega_flex.shape)
     cs[6:] = 2 * zf * basis.omega_flex
     C_s[dofs["subframe"], dofs["subframe"]] = cs
 

@@ -324,6 +324,10 @@ class SubframeBasis:
         Flexible-mode natural frequencies of the free subframe (rad/s).
     fe : FrameFE
     method : str
+    zeta : (n_flex,) ndarray or None
+        Modal damping ratio of each flexible mode, when the basis carries its own (set by
+        :func:`~avi_helpers.engine.build_engine_model` from the parameter file); ``None``
+        otherwise.
     """
 
     Phi: np.ndarray
@@ -332,6 +336,7 @@ class SubframeBasis:
     omega_flex: np.ndarray
     fe: FrameFE
     method: str
+    zeta: np.ndarray = None
 
     @property
     def n(self):
