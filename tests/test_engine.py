@@ -218,3 +218,16 @@ def test_reassembly_on_the_nominal_basis_keeps_the_per_mode_damping(params, flex
                    actuator=asm0.actuator)
     M, C, K, q, v, k, c = linearise(asm, solve_equilibrium(asm))
     np.testing.assert_allclose(C, flex.system.C, rtol=1e-12, atol=1e-12 * np.abs(C).max())
+
+
+def test_damping_shares_sum_to_the_damping_of_the_light_modes(flex):
+    """Sum of the per-damper shares against -Re/|lambda| of the damped eigenvalues (engine modes)."""
+    from avi_helpers.engine.analysis import damping_shares
+    s = flex.system
+    n = s.n
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(s.M, s.K), -np.linalg.solve(s.M, s.C)]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    for d in damping_shares(flex, 6):
+        p = lam[np.argmin(np.abs(np.abs(lam) / (2 * np.pi) - d["f_hz"]))]
+        assert d["zeta"] == pytest.approx(-p.real / abs(p), rel=0.15)
