@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export JUPYTER_PREFER_ENV_PATH := 1
 export PYDEVD_DISABLE_FILE_VALIDATION := 1
 
-.PHONY: reproduce test bless lab bench env clean git-filter
+.PHONY: reproduce test bless lab bench env clean git-filter calibrate
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,9 @@ bless: $(STAMP)
 lab: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" AVI_REPRO_INTERACTIVE_OUTPUT=results/lab \
 	  $(BIN)/jupyter lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
+
+calibrate: $(STAMP)
+	$(BIN)/python -m avi_helpers.engine.updating $(ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

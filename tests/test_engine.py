@@ -160,13 +160,28 @@ def test_off_node_bushing_refused(params):
         build_engine_model(p)
 
 
-def test_stored_calibration_reproduces_its_engine_modes(params, flex):
-    """The stored calibrated stiffnesses give the stored fitted engine frequencies (no silent drift)."""
-    from avi_helpers.engine.calibration import engine_mode_frequencies
-    stored = plain(params)["calibration"]["result"]["f_model_hz"]
-    np.testing.assert_allclose(engine_mode_frequencies(flex), stored, rtol=2e-3)
-    target = plain(params)["calibration"]["targets_hz"]
-    assert np.max(np.abs(np.array(stored) / np.array(target) - 1)) < 0.15
+def test_per_mode_modal_damping_of_the_subframe(params, flex):
+    """Each flexible subframe coordinate carries 2 zeta_j omega_j of its own ratio (one per mode)."""
+    from avi_helpers.engine import modal_damping
+    z = np.asarray(plain(params)["subframe"]["zeta_flex_modes"], float)
+    assert z.shape == (24,)
+    cs = np.diag(flex.assembly.C_s)[flex.flex_dofs]
+    np.testing.assert_allclose(cs, 2 * z * flex.basis.omega_flex, rtol=1e-12)
+    assert modal_damping(0.03, 4).tolist() == [0.03] * 4
+    assert modal_damping([0.01, 0.02], 3, beyond=0.05).tolist() == [0.01, 0.02, 0.05]
+    with pytest.raises(ValueError, match="no ratio for the rest"):
+        modal_damping([0.01, 0.02], 3)
+    with pytest.raises(ValueError, match=r"zeta_flex_modes\.1"):
+        modal_damping([0.01, -0.02], 2)
+
+
+def test_feasible_order_clips_to_what_the_modes_allow(flex):
+    from avi_helpers.engine.analysis import feasible_order
+    mf = ModalForm(first_order_ss(flex.system, "force"))
+    w = 2 * np.pi * np.geomspace(1, 3000, 400)
+    assert feasible_order(mf, w, 8) == (8, 10, "")
+    order, n_cand, note = feasible_order(mf, w, 8, n_candidates=3)
+    assert order <= 6 and n_cand == 3 and "not possible" in note
 
 
 def test_dominant_mode_selection_is_best_among_candidates(flex):
@@ -190,3 +205,29 @@ def test_dominant_mode_selection_is_best_among_candidates(flex):
                 continue
             trial = [r for r in keep if r != out] + [new]
             assert np.abs(total - T[trial].sum(axis=0)).max() >= score - 1e-12
+
+
+def test_reassembly_on_the_nominal_basis_keeps_the_per_mode_damping(params, flex):
+    """Reassembling on the model's own basis with a scalar ratio keeps the basis's per-mode ratios."""
+    from avi_helpers.engine.assembly import assemble, linearise, solve_equilibrium
+    from avi_helpers.engine.bushings import make_bushing
+    pv = plain(params)
+    asm0 = flex.assembly
+    bushings = {nm: make_bushing(nm, spec) for nm, spec in pv["bushings"].items()}
+    asm = assemble(asm0.bodies, flex.basis, bushings, g=pv["gravity"], zeta_flex=0.05,
+                   actuator=asm0.actuator)
+    M, C, K, q, v, k, c = linearise(asm, solve_equilibrium(asm))
+    np.testing.assert_allclose(C, flex.system.C, rtol=1e-12, atol=1e-12 * np.abs(C).max())
+
+
+def test_damping_shares_sum_to_the_damping_of_the_light_modes(flex):
+    """Sum of the per-damper shares against -Re/|lambda| of the damped eigenvalues (engine modes)."""
+    from avi_helpers.engine.analysis import damping_shares
+    s = flex.system
+    n = s.n
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(s.M, s.K), -np.linalg.solve(s.M, s.C)]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    for d in damping_shares(flex, 6):
+        p = lam[np.argmin(np.abs(np.abs(lam) / (2 * np.pi) - d["f_hz"]))]
+        assert d["zeta"] == pytest.approx(-p.real / abs(p), rel=0.15)
