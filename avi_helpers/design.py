@@ -531,13 +531,29 @@ def check_assumptions(P, nw, nu, nz, ny, tol=1e-8):
     if np.linalg.matrix_rank(D21, tol=tol * scale) < ny:
         raise ValueError("D21 is not full row rank: the disturbance does not reach the "
                          "measurement directly; make V biproper (V(inf) != 0)")
+    if n:
+        # a diagonal similarity (LAPACK gebal, powers of 2: exact) first, so that the verdicts
+        # do not depend on how the states are scaled (a weight in companion form has entries
+        # of 1e11 beside a plant's of 1); then each mode is judged on its own scale
+        _, (dsc, _) = sla.matrix_balance(A, permute=False, separate=True)
+        A = A * (1.0 / dsc)[:, None] * dsc[None, :]
+        B, C = B / dsc[:, None], C * dsc[None, :]
+        B1, B2 = B[:, :nw], B[:, nw:]
+        C1, C2 = C[:nz], C[nz:]
     lam = np.linalg.eigvals(A) if n else np.zeros(0)
-    sc = max(1.0, np.abs(A).max() if n else 1.0)
-    for p in lam[lam.real >= -1e-10 * sc]:
-        if np.linalg.matrix_rank(np.hstack([A - p * np.eye(n), B2]), tol=1e-9 * sc) < n:
+
+    def _rank_deficient(M, p):
+        # smallest singular value against the scale of the mode and of the matrix's columns
+        sv = np.linalg.svd(M, compute_uv=False)
+        ref = max(abs(p), np.linalg.norm(A, 2) * 1e-6, np.finfo(float).tiny)
+        return sv[n - 1] <= 1e-9 * ref if sv.size >= n else True
+
+    unstable = lam[lam.real >= -1e-10 * np.maximum(np.abs(lam), np.finfo(float).tiny)]
+    for p in unstable:
+        if _rank_deficient(np.hstack([A - p * np.eye(n), B2]), p):
             raise ValueError(f"(A, B2) is not stabilisable: the mode at {p:.6g} rad/s is "
                              "unstable and not reachable from the control input")
-        if np.linalg.matrix_rank(np.vstack([A - p * np.eye(n), C2]), tol=1e-9 * sc) < n:
+        if _rank_deficient(np.vstack([A - p * np.eye(n), C2]), p):
             raise ValueError(f"(C2, A) is not detectable: the mode at {p:.6g} rad/s is "
                              "unstable and not seen by the measurement")
     # (A3): with D12 of full column rank, [A - sI, B2; C1, D12] loses column rank exactly at
@@ -555,7 +571,7 @@ def check_assumptions(P, nw, nu, nz, ny, tol=1e-8):
                 continue
             M_ = (np.vstack([At - p * np.eye(n), X]) if kind == "obs"
                   else np.hstack([At - p * np.eye(n), X]))
-            if np.linalg.matrix_rank(M_, tol=1e-9 * sc) < n:
+            if _rank_deficient(M_, p):
                 raise ValueError(f"assumption {what} fails at w = {p.imag:.6g} rad/s: the "
                                  "plant or a weight has a zero or pole on the imaginary axis "
                                  "there")

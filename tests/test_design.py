@@ -277,3 +277,63 @@ def test_synthesis_closed_form_gamma_with_v():
     r = d.synthesize(P, rtol=1e-5, gamma_factor=1.0)
     assert abs(r.gamma_opt - gamma_exact) <= 2e-5 * gamma_exact
     assert r.gamma_achieved <= r.gamma * (1 + r.norm_tol)
+
+
+def _companion_weight():
+    """An 8th-order band weight in companion (controllable canonical) form: max|A| ~ 1e20."""
+    import control
+    import scipy.signal as ss
+    b, a = ss.butter(4, [2 * np.pi * 30, 2 * np.pi * 200], btype="bandpass", analog=True)
+    b = np.concatenate([np.zeros(a.size - b.size), b])
+    tf = control.tf(10 * b + 0.3 * a, a)
+    A, B, C, D = ss.tf2ss(tf.num[0][0], tf.den[0][0])
+    return control.ss(A, B, C, D)
+
+
+def _light_plant():
+    """A stable plant with a lightly damped mode at -0.5 + 10j rad/s, G(inf) = 1."""
+    import control
+    return control.ss([[-0.5, 10.0], [-10.0, -0.5]], [[0.0], [1.0]], [[3.0, 1.0]], [[1.0]])
+
+
+def test_check_assumptions_scale_invariant():
+    import control
+    W1 = _companion_weight()
+    assert np.abs(np.asarray(W1.A)).max() > 1e10          # badly scaled on purpose
+    Tsc = np.diag(10.0 ** np.arange(W1.nstates))           # a diagonal similarity
+    W1b = control.ss(np.linalg.solve(Tsc, W1.A) @ Tsc, np.linalg.solve(Tsc, W1.B), W1.C @ Tsc, W1.D)
+    w = np.array([2 * np.pi * 50, 2 * np.pi * 5])
+    assert np.allclose(d.freqresp(W1, w), d.freqresp(W1b, w), rtol=1e-8)   # the same weight
+    G = _light_plant()
+    W2 = d.shelf(10.0, 1.0, 0.1)
+    # both realisations are accepted: the plant mode at -0.5 + 10j is stable and reachable
+    for W in (W1, W1b):
+        P = d.generalized_plant(G, W, W2, 1.0)
+        d.check_assumptions(P.sys, nw=1, nu=1, nz=2, ny=1)
+
+
+def test_check_assumptions_same_verdict_under_state_scaling():
+    """An unstable mode that u cannot reach (V realised on its own states) is refused, however
+    the states are scaled."""
+    import control
+    G = _light_plant()
+    Vu = control.ss([[1.0]], [[1.0]], [[2.0]], [[1.0]])    # (s + 1)/(s - 1): unstable, fed by w only
+    W1, W2 = _companion_weight(), d.shelf(10.0, 1.0, 0.1)
+    with pytest.raises(ValueError, match="not stabilisable"):
+        d.generalized_plant(G, W1, W2, Vu, v_on_plant_states=False)
+    # the same plant, assembled by hand, with its states scaled by 10^k
+    Pok = d.generalized_plant(G, W1, W2, 1.0)
+    A, B, C, D = (np.asarray(m) for m in (Pok.sys.A, Pok.sys.B, Pok.sys.C, Pok.sys.D))
+    n = A.shape[0]
+    A2 = np.block([[A, np.zeros((n, 1))], [np.zeros((1, n)), np.ones((1, 1))]])
+    B2 = np.vstack([B, [[1.0, 0.0]]])
+    C2 = np.hstack([C, np.array([[0.0], [0.0], [2.0]])])   # the unstable state seen only in y
+    for k in (0, 6, -6):
+        Tsc = np.diag(10.0 ** (k * np.linspace(-1, 1, n + 1)))
+        As, Bs, Cs = np.linalg.solve(Tsc, A2) @ Tsc, np.linalg.solve(Tsc, B2), C2 @ Tsc
+        with pytest.raises(ValueError, match="not stabilisable"):
+            d.check_assumptions(control.ss(As, Bs, Cs, D), nw=1, nu=1, nz=2, ny=1)
+        # and the stabilisable plant stays accepted under the same scaling
+        Ts = Tsc[:n, :n]
+        d.check_assumptions(control.ss(np.linalg.solve(Ts, A) @ Ts, np.linalg.solve(Ts, B), C @ Ts, D),
+                            nw=1, nu=1, nz=2, ny=1)
