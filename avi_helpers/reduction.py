@@ -320,3 +320,193 @@ def balanced_state_modes(sys, mf):
     for r in range(mf.n_modes):
         share[:, r] = np.sum(Z[mf.states(r)] ** 2, axis=0)
     return share / share.sum(axis=1, keepdims=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# Relative-error reduction: balanced stochastic truncation
+# ----------------------------------------------------------------------------------------------
+
+@dataclass
+class StochasticTruncation:
+    """A verified balanced stochastic truncation (a relative-error reduction).
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        The reduced model (same D).
+    sigma : ndarray
+        All stochastic (phase-matching) singular values of the original system, descending,
+        each in ``[0, 1)``.
+    order : int
+        States kept.
+    bound : float
+        The a-priori relative-error bound ``prod_{i > r} (1 + sigma_i)/(1 - sigma_i) - 1`` on
+        ``||G^-1 (G - G_r)||_inf``.
+    error : float
+        The true ``||G^-1 (G - G_r)||_inf`` (L-infinity norm if ``G`` has zeros in the right
+        half plane).
+    zeros : ndarray
+        Zeros of the reduced model.
+    zeros_full : ndarray
+        Zeros of the original model.
+    zero_match : ndarray
+        For each zero of the reduced model, the distance (rad/s) to the nearest zero of the
+        original model.
+    minimum_phase : bool
+        Every zero of the reduced model has a negative real part.
+    full_minimum_phase : bool
+        Every zero of the original model has a negative real part.
+    """
+
+    sys: control.StateSpace
+    sigma: np.ndarray
+    order: int
+    bound: float
+    error: float
+    zeros: np.ndarray
+    zeros_full: np.ndarray
+    zero_match: np.ndarray
+    minimum_phase: bool
+    full_minimum_phase: bool
+
+
+def _siso_zeros(sys):
+    from .realization import zeros
+    return zeros(sys)
+
+
+def relative_error_norm(G, Gr, tol=1e-10):
+    """``||G^-1 (G - G_r)||_inf`` for SISO ``G`` with a non-zero feedthrough.
+
+    ``G^-1 G_r - 1`` is formed as one state-space system from ``G^-1 = (A - B D^-1 C,
+    B D^-1, -D^-1 C, D^-1)``. When ``G`` has right-half-plane zeros the system is unstable and
+    the L-infinity norm (the peak over the imaginary axis) is returned.
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (G.A, G.B, G.C, G.D))
+    Ar, Br, Cr, Dr = (np.asarray(m, dtype=float) for m in (Gr.A, Gr.B, Gr.C, Gr.D))
+    if D.shape != (1, 1) or Dr.shape != (1, 1):
+        raise ValueError("relative_error_norm needs SISO systems")
+    if abs(D[0, 0]) == 0:
+        raise ValueError("G has zero feedthrough: G^-1 is improper, the relative error unbounded")
+    di = 1.0 / D[0, 0]
+    Ai, Bi, Ci, Di = A - B @ C * di, B * di, -C * di, np.array([[di]])
+    n, nr = A.shape[0], Ar.shape[0]
+    # G^-1 G_r : G_r first, then G^-1
+    Ae = np.block([[Ar, np.zeros((nr, n))], [Bi @ Cr, Ai]])
+    Be = np.vstack([Br, Bi @ Dr])
+    Ce = np.hstack([Di @ Cr, Ci])
+    De = Di @ Dr - 1.0
+    E = control.ss(Ae, Be, Ce, De)
+    if is_stable(E):
+        return hinf_norm(E, tol=tol)
+    val, _ = control.linfnorm(E, tol=tol)
+    return float(val)
+
+
+def stochastic_truncation(sys, order, tol=1e-10, rtol=1e-12):
+    """Balanced stochastic truncation (BST, Desai-Pal / Green), a relative-error reduction.
+
+    ``W_c`` is the controllability Gramian of ``G``; ``W_o`` the observability Gramian of the
+    stable minimum-phase spectral factor ``W`` with ``W~ W = G G~``, the stabilising solution
+    of ``A^T Q + Q A + (C - B_W^T Q)^T (D D^T)^-1 (C - B_W^T Q) = 0``, ``B_W = W_c C^T + B D^T``.
+    The stochastic singular values ``sigma_i = sqrt(eig(W_c Q))`` lie in ``[0, 1)``; truncating
+    the balanced states with the smallest gives a stable reduced model with
+
+        ``||G^-1 (G - G_r)||_inf <= prod_{i > r} (1 + sigma_i)/(1 - sigma_i) - 1``
+
+    and, when ``G`` is minimum-phase, a minimum-phase ``G_r`` (classical balanced truncation
+    keeps neither property for the zeros: a lightly damped zero can cross the imaginary axis).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Stable SISO system with a non-zero feedthrough and no zeros on the imaginary axis.
+    order : int
+        States kept.
+    tol : float
+        Tolerance of the norm used to verify the result.
+    rtol : float
+        Kept stochastic singular values must exceed ``rtol`` times the largest.
+
+    Returns
+    -------
+    StochasticTruncation
+        Verified: stable, the true relative error within the bound, and (if the original is
+        minimum-phase) minimum-phase; ``zero_match`` shows how far each zero moved.
+
+    Raises
+    ------
+    ValueError
+        On malformed input (not SISO, unstable, zero feedthrough, order out of range).
+    RuntimeError
+        If the Riccati equation has no stabilising solution (zeros on the imaginary axis) or
+        the result fails a check.
+    """
+    if not isinstance(sys, control.StateSpace):
+        raise ValueError(f"system must be a control.StateSpace, got {type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(f"stochastic_truncation needs a SISO system, got {sys.noutputs}x{sys.ninputs}")
+    require_stable(sys)
+    n = sys.nstates
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+        raise ValueError(f"order must be an integer, got {order!r}")
+    if not 0 <= order <= n:
+        raise ValueError(f"order {order} out of range 0..{n} (the system has {n} states)")
+    D0 = float(np.asarray(sys.D)[0, 0])
+    if D0 == 0.0 or not np.isfinite(D0):
+        raise ValueError("stochastic truncation needs a non-zero feedthrough D (G^-1 proper)")
+    z_full = _siso_zeros(sys)
+    on_axis = z_full[np.abs(z_full.real) <= 1e-9 * np.maximum(1.0, np.abs(z_full))]
+    if on_axis.size:
+        raise ValueError(f"the system has a zero on the imaginary axis ({on_axis[0]:.6g}): its "
+                         "relative error is unbounded there and no stochastic balancing exists")
+    work = _well_conditioned(sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
+    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    Wc = 0.5 * (Wc + Wc.T)
+    Bw = Wc @ C.T + B @ D.T
+    R = D @ D.T
+    try:
+        X = sla.solve_continuous_are(A, Bw, np.zeros_like(A), R, s=C.T)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        raise RuntimeError("the spectral-factor Riccati equation has no stabilising solution "
+                           f"(a zero on the imaginary axis?): {err}") from None
+    Q = -0.5 * (X + X.T)
+    Acl = A - Bw @ np.linalg.solve(R, C - Bw.T @ Q)
+    if n and np.linalg.eigvals(Acl).real.max() >= 0:
+        raise RuntimeError("the spectral-factor Riccati solution is not stabilising")
+    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Q)
+    U, sig, Vt = np.linalg.svd(Lo.T @ Lc)
+    sig = sig[:n]
+    if n and sig[0] >= 1.0:
+        raise RuntimeError(f"largest stochastic singular value {sig[0]:.6g} is not below 1: "
+                           "the Riccati solution is inaccurate")
+    kept = np.arange(order)
+    if order and sig[order - 1] <= rtol * sig[0]:
+        nmin = int(np.sum(sig > rtol * sig[0]))
+        raise ValueError(f"cannot keep {order} states: the system is numerically of order {nmin}")
+    si = 1.0 / np.sqrt(sig[kept])
+    T = Lc @ Vt[kept].T * si
+    Tinv = (U[:, kept] * si).T @ Lo.T
+    red = control.ss(Tinv @ A @ T, Tinv @ B, C @ T, D)
+    if not is_stable(red):
+        raise RuntimeError("stochastic truncation returned an unstable model")
+    tail = sig[order:]
+    bound = float(np.prod((1 + tail) / (1 - tail)) - 1.0)
+    err = relative_error_norm(sys, red, tol=tol) if order < n else 0.0
+    if err > bound * (1 + 1e-6) + 1e-10:
+        raise RuntimeError(f"relative error {err:.6g} exceeds the stochastic-truncation bound "
+                           f"{bound:.6g}")
+    z_red = _siso_zeros(red)
+    full_mp = bool(z_full.size == 0 or z_full.real.max() < 0)
+    red_mp = bool(z_red.size == 0 or z_red.real.max() < 0)
+    if full_mp and not red_mp:
+        raise RuntimeError("stochastic truncation of a minimum-phase model returned a "
+                           f"non-minimum-phase one (zero at {z_red[np.argmax(z_red.real)]:.6g})")
+    match = (np.array([np.min(np.abs(z_full - z)) for z in z_red]) if z_full.size
+             else np.full(z_red.shape, np.inf))
+    return StochasticTruncation(red, sig, int(order), bound, float(err), z_red, z_full, match,
+                                red_mp, full_mp)
+
+
+__all__ += ["StochasticTruncation", "stochastic_truncation", "relative_error_norm"]

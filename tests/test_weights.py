@@ -1,0 +1,47 @@
+"""Elliptic band-edge weights against scipy's own zeros, poles and gain."""
+
+import numpy as np
+import pytest
+import scipy.signal as ss
+
+from avi_helpers import design as dsn
+from avi_helpers import weights as wt
+
+
+@pytest.mark.parametrize("kind", ["low", "high"])
+@pytest.mark.parametrize("order", [1, 2, 3, 6])
+def test_elliptic_filter_matches_zpk(kind, order):
+    F = wt.elliptic_filter(kind, 30.0, order, 0.5, 40.0)
+    assert F.nstates == order
+    z, p, k = ss.ellip(order, 0.5, 40.0, 2 * np.pi * 30.0, btype=kind, analog=True, output="zpk")
+    w = 2 * np.pi * np.geomspace(1, 1000, 400)
+    h_ref = k * np.prod(1j * w[:, None] - z, axis=1) / np.prod(1j * w[:, None] - p, axis=1)
+    h = dsn.freqresp(F, w)
+    ratio = h / h_ref
+    assert np.ptp(np.abs(ratio)) < 1e-6 * np.abs(ratio).mean()      # same shape
+    assert np.abs(np.angle(ratio)).max() < 1e-8
+    assert abs(np.abs(h).max() - 1) < 1e-3                           # unit passband peak
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(np.asarray(F.A))), np.sort_complex(p), rtol=1e-9)
+
+
+def test_band_edge_weight_levels():
+    W = wt.band_edge_weight(10.0, 0.3, 30.0, 200.0, order=6, rp_db=0.5, rs_db=40.0)
+    f = np.array([3.0, 35.0, 100.0, 190.0, 2000.0])
+    h = np.abs(dsn.freqresp(W, 2 * np.pi * f))
+    assert np.all(h[1:4] >= 10 * 10 ** (-2 * 0.5 / 20) - 0.3 - 1e-9) and np.all(h[1:4] <= 10.3 + 1e-9)
+    assert h[0] < 0.3 + 10 * 10 ** (-40 / 20) + 1e-9 and h[-1] < 0.3 + 10 * 10 ** (-40 / 20) + 1e-9
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: wt.elliptic_filter("band", 10.0), "kind"),
+    (lambda: wt.elliptic_filter("low", -1.0), "f_edge_hz"),
+    (lambda: wt.elliptic_filter("low", 10.0, 0), "order"),
+    (lambda: wt.elliptic_filter("low", 10.0, 4, 3.0, 2.0), "rs_db"),
+    (lambda: wt.band_edge_weight(1.0, 0.1), "at least one"),
+    (lambda: wt.band_edge_weight(1.0, 0.1, 200.0, 30.0), "f_hp_hz < f_lp_hz"),
+    (lambda: wt.band_edge_weight(-1.0, 0.1, 30.0), "gain"),
+    (lambda: wt.elliptic_weights(None, {"order": 4}), "lack"),
+])
+def test_bad_input(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
