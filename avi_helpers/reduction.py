@@ -403,6 +403,58 @@ def relative_error_norm(G, Gr, tol=1e-10):
     return float(val)
 
 
+def _stochastic_balance(sys):
+    """Zeros, the well-conditioned realisation, both stochastic Gramians, their factors and
+    the SVD of ``L_o^T L_c`` (the stochastic singular values) of a checked system."""
+    n = sys.nstates
+    z_full = _siso_zeros(sys)
+    on_axis = z_full[np.abs(z_full.real) <= 1e-9 * np.maximum(1.0, np.abs(z_full))]
+    if on_axis.size:
+        raise ValueError(f"the system has a zero on the imaginary axis ({on_axis[0]:.6g}): its "
+                         "relative error is unbounded there and no stochastic balancing exists")
+    work = _well_conditioned(sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
+    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    Wc = 0.5 * (Wc + Wc.T)
+    Bw = Wc @ C.T + B @ D.T
+    R = D @ D.T
+    try:
+        X = sla.solve_continuous_are(A, Bw, np.zeros_like(A), R, s=C.T)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        raise RuntimeError("the spectral-factor Riccati equation has no stabilising solution "
+                           f"(a zero on the imaginary axis?): {err}") from None
+    Q = -0.5 * (X + X.T)
+    Acl = A - Bw @ np.linalg.solve(R, C - Bw.T @ Q)
+    if n and np.linalg.eigvals(Acl).real.max() >= 0:
+        raise RuntimeError("the spectral-factor Riccati solution is not stabilising")
+    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Q)
+    U, sig, Vt = np.linalg.svd(Lo.T @ Lc)
+    sig = sig[:n]
+    if n and sig[0] >= 1.0:
+        raise RuntimeError(f"largest stochastic singular value {sig[0]:.6g} is not below 1: "
+                           "the Riccati solution is inaccurate")
+    return z_full, work, Wc, Q, Lc, Lo, U, sig, Vt
+
+
+def stochastic_singular_values(sys):
+    """The stochastic (phase-matching) singular values of a stable SISO system with a non-zero
+    feedthrough and no zeros on the imaginary axis, descending, each in ``[0, 1)``
+    (the quantities :func:`stochastic_truncation` truncates)."""
+    _check_stochastic_input(sys)
+    return _stochastic_balance(sys)[7]
+
+
+def _check_stochastic_input(sys):
+    if not isinstance(sys, control.StateSpace):
+        raise ValueError(f"system must be a control.StateSpace, got {type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(f"stochastic truncation needs a SISO system, got {sys.noutputs}x{sys.ninputs}")
+    require_stable(sys)
+    D0 = float(np.asarray(sys.D)[0, 0])
+    if D0 == 0.0 or not np.isfinite(D0):
+        raise ValueError("stochastic truncation needs a non-zero feedthrough D (G^-1 proper)")
+
+
 def stochastic_truncation(sys, order, tol=1e-10, rtol=1e-12):
     """Balanced stochastic truncation (BST, Desai-Pal / Green), a relative-error reduction.
 
@@ -442,45 +494,14 @@ def stochastic_truncation(sys, order, tol=1e-10, rtol=1e-12):
         If the Riccati equation has no stabilising solution (zeros on the imaginary axis) or
         the result fails a check.
     """
-    if not isinstance(sys, control.StateSpace):
-        raise ValueError(f"system must be a control.StateSpace, got {type(sys).__name__}")
-    if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ValueError(f"stochastic_truncation needs a SISO system, got {sys.noutputs}x{sys.ninputs}")
-    require_stable(sys)
+    _check_stochastic_input(sys)
     n = sys.nstates
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
         raise ValueError(f"order must be an integer, got {order!r}")
     if not 0 <= order <= n:
         raise ValueError(f"order {order} out of range 0..{n} (the system has {n} states)")
-    D0 = float(np.asarray(sys.D)[0, 0])
-    if D0 == 0.0 or not np.isfinite(D0):
-        raise ValueError("stochastic truncation needs a non-zero feedthrough D (G^-1 proper)")
-    z_full = _siso_zeros(sys)
-    on_axis = z_full[np.abs(z_full.real) <= 1e-9 * np.maximum(1.0, np.abs(z_full))]
-    if on_axis.size:
-        raise ValueError(f"the system has a zero on the imaginary axis ({on_axis[0]:.6g}): its "
-                         "relative error is unbounded there and no stochastic balancing exists")
-    work = _well_conditioned(sys)
+    z_full, work, Wc, Q, Lc, Lo, U, sig, Vt = _stochastic_balance(sys)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
-    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
-    Wc = 0.5 * (Wc + Wc.T)
-    Bw = Wc @ C.T + B @ D.T
-    R = D @ D.T
-    try:
-        X = sla.solve_continuous_are(A, Bw, np.zeros_like(A), R, s=C.T)
-    except (np.linalg.LinAlgError, ValueError) as err:
-        raise RuntimeError("the spectral-factor Riccati equation has no stabilising solution "
-                           f"(a zero on the imaginary axis?): {err}") from None
-    Q = -0.5 * (X + X.T)
-    Acl = A - Bw @ np.linalg.solve(R, C - Bw.T @ Q)
-    if n and np.linalg.eigvals(Acl).real.max() >= 0:
-        raise RuntimeError("the spectral-factor Riccati solution is not stabilising")
-    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Q)
-    U, sig, Vt = np.linalg.svd(Lo.T @ Lc)
-    sig = sig[:n]
-    if n and sig[0] >= 1.0:
-        raise RuntimeError(f"largest stochastic singular value {sig[0]:.6g} is not below 1: "
-                           "the Riccati solution is inaccurate")
     kept = np.arange(order)
     if order and sig[order - 1] <= rtol * sig[0]:
         nmin = int(np.sum(sig > rtol * sig[0]))
@@ -509,4 +530,5 @@ def stochastic_truncation(sys, order, tol=1e-10, rtol=1e-12):
                                 red_mp, full_mp)
 
 
-__all__ += ["StochasticTruncation", "stochastic_truncation", "relative_error_norm"]
+__all__ += ["StochasticTruncation", "stochastic_truncation", "stochastic_singular_values",
+            "relative_error_norm"]

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .design import _as_ss, _mats, _negate, _ss, freqresp, lft
+from .design import _as_ss, _mats, _negate, _ss, cancellation_distances, freqresp, lft
 from .reduction import hinf_norm
 
 __all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_stable",
            "sensitivities", "relative_error", "robust_stability", "performance_degradation",
-           "band_max_db", "spec_metrics"]
+           "band_max_db", "spec_metrics", "cancellation_report", "delta_system"]
 
 
 def _feedback_plant(G):
@@ -90,9 +90,11 @@ def is_closed_loop_stable(G, F, margin=0.0):
     return closed_loop(G, F, margin=margin).stable
 
 
-def sensitivities(G, F, w_rad):
-    """Frequency responses ``(S, T, S F)`` on ``w_rad`` (rad/s), from those of ``G`` and ``F``."""
-    g, f = freqresp(G, w_rad), freqresp(F, w_rad)
+def sensitivities(G, F, w_rad, g_resp=None):
+    """Frequency responses ``(S, T, S F)`` on ``w_rad`` (rad/s), from those of ``G`` and ``F``
+    (``g_resp``: ``G``'s response on ``w_rad`` if already computed)."""
+    g = freqresp(G, w_rad) if g_resp is None else np.asarray(g_resp)
+    f = freqresp(F, w_rad)
     s = 1.0 / (1.0 + g * f)
     return s, g * f * s, s * f
 
@@ -177,7 +179,7 @@ def performance_degradation(G0, G, F, w_rad):
     return s0, s, dz
 
 
-def spec_metrics(G, F, f_hz, spec):
+def spec_metrics(G, F, f_hz, spec, g_resp=None):
     """The closed-loop numbers of the specifications (40) for the loop ``(G, F)``.
 
     Parameters
@@ -187,6 +189,9 @@ def spec_metrics(G, F, f_hz, spec):
         Evaluation grid (Hz), refined around lightly damped poles.
     spec : dict
         ``band_hz`` ``[30, 200]``, ``sf_low_f_hz`` ``10``, ``outband_hz`` ``[15, 400]``.
+    g_resp : array_like, optional
+        ``G``'s frequency response on ``2 pi f_hz`` if already computed (searches that judge
+        many controllers on one model pass it once).
 
     Returns
     -------
@@ -201,7 +206,7 @@ def spec_metrics(G, F, f_hz, spec):
     if not cl.stable:
         return dict(s_band_max_db=np.nan, sf_low_max_db=np.nan, s_peak_db=np.inf,
                     s_outband_max_abs_db=np.nan, stable=False)
-    s, _, sf = sensitivities(G, F, 2 * np.pi * f)
+    s, _, sf = sensitivities(G, F, 2 * np.pi * f, g_resp=g_resp)
     lo, hi = spec["band_hz"]
     o_lo, o_hi = spec["outband_hz"]
     out = (f <= o_lo) | (f >= o_hi)
@@ -210,3 +215,58 @@ def spec_metrics(G, F, f_hz, spec):
                 s_peak_db=float(20 * np.log10(hinf_norm(cl.S, tol=1e-8))),
                 s_outband_max_abs_db=float(np.abs(20 * np.log10(np.abs(s[out]))).max()),
                 stable=True)
+
+
+def cancellation_report(F, G, poles):
+    """How closely the controller ``F`` cancels each plant pole in ``poles``, on the scale of
+    the pole's own damping, and what the closed loop does with that mode.
+
+    A zero of ``F`` at a plant pole ``p`` keeps ``p`` as a closed-loop pole with the plant's
+    own damping. The distance that matters is therefore relative to ``|Re p|`` (the pole's
+    distance from the imaginary axis), not to ``|p|``.
+
+    Parameters
+    ----------
+    F : control.StateSpace
+        Controller (``u = -F y``); a minimal realisation is taken first.
+    G : control.StateSpace
+        Design model.
+    poles : array_like
+        Upper-half-plane plant poles (for example the poles of ``V``).
+
+    Returns
+    -------
+    dict
+        ``dist`` (rad/s, to the nearest zero of the minimal controller), ``rel_re``
+        (``dist / |Re p|``), ``rel_abs`` (``dist / |p|``), ``cl_pole`` (the closed-loop pole
+        nearest to ``p``), ``cl_damping`` (its damping ratio), ``plant_damping``,
+        ``min_rel_re`` (over ``poles``), ``zeros`` (of the minimal controller).
+    """
+    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    c = cancellation_distances(F, G, max_damping=1.0)
+    z = c["controller_zeros"]
+    d = np.array([np.min(np.abs(z - p)) if z.size else np.inf for p in poles])
+    cl = closed_loop(G, F).poles
+    near = np.array([cl[np.argmin(np.abs(cl - p))] for p in poles])
+    return dict(dist=d, rel_re=d / np.abs(poles.real), rel_abs=d / np.abs(poles),
+                cl_pole=near, cl_damping=-near.real / np.abs(near),
+                plant_damping=-poles.real / np.abs(poles),
+                min_rel_re=float(np.min(d / np.abs(poles.real))), zeros=z)
+
+
+def delta_system(G0, G):
+    """``Delta = G^-1 G0 - 1`` of eq. (43) (``Delta_u = 0``) as one state-space system.
+
+    Its poles are those of ``G0`` and the zeros of ``G``: ``Delta`` is stable exactly when the
+    design model ``G`` is minimum-phase (and ``G0`` stable), the premise under which (44) is
+    the robust-stability condition for the perturbation set of eq. (43).
+    """
+    A, B, C, D = _mats(_as_ss(G, "G"))
+    A0, B0, C0, D0 = _mats(_as_ss(G0, "G0"))
+    if D[0, 0] == 0:
+        raise ValueError("G has zero feedthrough: G^-1 is improper")
+    di = 1.0 / D[0, 0]
+    Ai, Bi, Ci, Di = A - B @ C * di, B * di, -C * di, np.array([[di]])
+    n, n0 = A.shape[0], A0.shape[0]
+    Ae = np.block([[A0, np.zeros((n0, n))], [Bi @ C0, Ai]])
+    return _ss(Ae, np.vstack([B0, Bi @ D0]), np.hstack([Di @ C0, Ci]), Di @ D0 - 1.0)

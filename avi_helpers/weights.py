@@ -31,7 +31,7 @@ import scipy.signal as ss
 from . import design as dsn
 
 __all__ = ["elliptic_filter", "band_edge_weight", "parallel", "elliptic_weights",
-           "elliptic_design", "ELLIPTIC_KEYS"]
+           "elliptic_design", "with_without_v", "ELLIPTIC_KEYS"]
 
 #: Keys of the ``"elliptic"`` weight block (see ``data/design_spec.json``).
 ELLIPTIC_KEYS = ("order", "rp_db", "rs_db", "W1_gain", "W1_floor", "W1_f_lo_hz", "W1_f_hi_hz",
@@ -135,7 +135,8 @@ def elliptic_filter(kind, f_edge_hz, order=4, rp_db=0.5, rs_db=40.0):
         raise RuntimeError("elliptic filter has more zeros than its sections can hold")
     # scale to unit passband peak
     f_grid = np.geomspace(f_edge_hz / 30, f_edge_hz * 30, 4000)
-    h = np.abs(dsn.freqresp(out, 2 * np.pi * f_grid))
+    h = np.abs(ss.freqs_zpk(z, p, k, 2 * np.pi * f_grid)[1])     # same shape as the cascade (tested)
+    h = h * abs(dsn.freqresp(out, [2 * np.pi * f_edge_hz])[0]) / abs(ss.freqs_zpk(z, p, k, [2 * np.pi * f_edge_hz])[1][0])
     pas = f_grid <= f_edge_hz if kind == "low" else f_grid >= f_edge_hz
     A, B, C, D = _mats(out)
     g = 1.0 / h[pas].max()
@@ -215,3 +216,36 @@ def elliptic_design(G, params, reduced_order=None, strict=True, **synth_kw):
                                "stabilise the design model")
     return dsn.Design(params=copy.deepcopy(params), W1=W1, W2=W2, V=V, P=P, result=res,
                       reduced=red)
+
+
+def with_without_v(G, params, reduced_order, synth_kw, design_with_v=None):
+    """The design of :func:`elliptic_design` with ``V`` of ``params`` and with ``V = 1``, each
+    full and reduced to ``reduced_order`` states (the comparison of Sec. 4.1).
+
+    Returns
+    -------
+    dict
+        ``designs`` (``"with V"``, ``"without V"`` -> :class:`~avi_helpers.design.Design`),
+        ``controllers`` (``(label, "full" | "reduced")`` -> controller, or None where the
+        reduction is refused or does not stabilise the design model), ``notes`` (why).
+
+    ``design_with_v`` (a :class:`~avi_helpers.design.Design` of the same ``params``) is used
+    instead of synthesising the design with ``V`` again.
+    """
+    p_nov = copy.deepcopy(params)
+    p_nov["V"] = None
+    designs = {"with V": design_with_v if design_with_v is not None else elliptic_design(G, params, **synth_kw),
+               "without V": elliptic_design(G, p_nov, **synth_kw)}
+    ctrl, notes = {}, []
+    for lab, dz in designs.items():
+        ctrl[(lab, "full")] = dz.result.F
+        try:
+            rc = dsn.reduce_controller(dz.result.F, int(reduced_order), dz.P)
+        except ValueError as err:
+            ctrl[(lab, "reduced")] = None
+            notes.append(f"{lab}: no {reduced_order}-state reduction ({err})")
+            continue
+        ctrl[(lab, "reduced")] = rc.F if rc.closed_loop_stable else None
+        if not rc.closed_loop_stable:
+            notes.append(f"{lab}: the {reduced_order}-state reduction does not stabilise the design model")
+    return dict(designs=designs, controllers=ctrl, notes=notes)

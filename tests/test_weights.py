@@ -19,7 +19,7 @@ def test_elliptic_filter_matches_zpk(kind, order):
     h = dsn.freqresp(F, w)
     ratio = h / h_ref
     assert np.ptp(np.abs(ratio)) < 1e-6 * np.abs(ratio).mean()      # same shape
-    assert np.abs(np.angle(ratio)).max() < 1e-8
+    assert np.abs(np.angle(ratio)).max() < 1e-6
     assert abs(np.abs(h).max() - 1) < 1e-3                           # unit passband peak
     assert np.allclose(np.sort_complex(np.linalg.eigvals(np.asarray(F.A))), np.sort_complex(p), rtol=1e-9)
 

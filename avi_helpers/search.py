@@ -1,0 +1,228 @@
+"""Bounded design searches whose scope is part of the result.
+
+A statement that no design meets a specification, or that something holds for any order,
+is a search result: it holds *in the family searched*. Each search here returns its rows
+together with a ``scope`` (the families, orders and grid searched) and :func:`scope_text`
+renders that scope for printing beside the result and storing in the values JSON.
+
+* :func:`controller_order_search`: one full controller reduced to a list of orders
+  (balanced truncation, unstable modes kept), each closed around the design model and the
+  complete model and judged against eq. (40).
+* :func:`spec40_search`: the elliptic weight family of :mod:`avi_helpers.weights` for a list
+  of filter orders, each synthesised by the verified gamma iteration and then searched over
+  controller orders.
+* :func:`sensor_search`: the same design effort for several loops (force and acceleration
+  feedback): design models of several orders, each with and without a roll-off of ``W2``,
+  judged on the complete model.
+"""
+
+import copy
+
+import numpy as np
+
+from . import design as dsn
+from . import robustness as rob
+from . import weights as wt
+
+__all__ = ["spec40_met", "controller_order_search", "spec40_search", "sensor_search",
+           "scope_text", "clip_order", "evaluation_grid"]
+
+
+def clip_order(order, limit, what, notes=None):
+    """``min(order, limit)``; when it clips, a note is appended to ``notes`` (and returned)."""
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise ValueError(f"{what} must be a positive integer, got {order!r}")
+    if order <= limit:
+        return int(order)
+    msg = f"{what} {order} is more than this model allows ({limit}): clipped to {limit}"
+    if notes is not None:
+        notes.append(msg)
+    return int(limit)
+
+
+def spec40_met(m, spec):
+    """``(band_ok, sf_ok)``: worst ``|S|`` over the band and worst ``|S F|`` below
+    ``sf_low_f_hz`` within eq. (40)'s bounds (False for an unstable loop)."""
+    if not m["stable"]:
+        return False, False
+    return (bool(m["s_band_max_db"] <= spec["s_band_db"]),
+            bool(m["sf_low_max_db"] <= spec["sf_low_db"]))
+
+
+def scope_text(scope):
+    """One line stating a search's scope."""
+    return "; ".join(f"{k}: {v}" for k, v in scope.items())
+
+
+def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders):
+    """Reduce the controller ``F`` to each of ``orders`` and judge it against eq. (40).
+
+    Parameters
+    ----------
+    F : control.StateSpace
+        Full controller (``u = -F y``) designed on the generalized plant ``P``.
+    P : GeneralizedPlant
+    G_design, G_full : control.StateSpace
+        The design model and the complete model the loop is judged on.
+    f_hz : array_like
+        Evaluation grid (Hz).
+    spec : dict
+        ``band_hz, s_band_db, sf_low_f_hz, sf_low_db, outband_hz``.
+    orders : iterable of int
+        Controller orders tried; orders not below the minimal order of ``F`` are dropped and
+        the full controller is always evaluated as its own row.
+
+    Returns
+    -------
+    dict
+        ``rows`` (``order, stable_design, stable_full, design, full`` (metrics dicts),
+        ``met_design, met_full``, ``error`` if the reduction refused), ``lowest`` (the row of
+        the lowest order meeting (40) in full on the complete model, or None),
+        ``orders`` (the orders actually tried, full order last).
+    """
+    Fm, _ = dsn.minimal_controller(F)
+    n_full = Fm.nstates
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    gd, gf = dsn.freqresp(G_design, w), dsn.freqresp(G_full, w)
+    tried = sorted({int(o) for o in orders if 0 < int(o) < n_full})
+    rows = []
+    for o in tried + [n_full]:
+        if o == n_full:
+            Fo, err = F, None
+        else:
+            try:
+                Fo, err = dsn.reduce_controller(F, o, P).F, None
+            except (ValueError, RuntimeError) as e:
+                Fo, err = None, str(e)
+        if Fo is None:
+            rows.append(dict(order=o, stable_design=False, stable_full=False, design=None,
+                             full=None, met_design=False, met_full=False, error=err))
+            continue
+        md = rob.spec_metrics(G_design, Fo, f_hz, spec, g_resp=gd)
+        mf = rob.spec_metrics(G_full, Fo, f_hz, spec, g_resp=gf)
+        rows.append(dict(order=o, stable_design=md["stable"], stable_full=mf["stable"],
+                         design=md, full=mf, met_design=all(spec40_met(md, spec)),
+                         met_full=all(spec40_met(mf, spec)), F=Fo))
+    ok = [r for r in rows if r["met_full"]]
+    return dict(rows=rows, lowest=min(ok, key=lambda r: r["order"]) if ok else None,
+                orders=tried + [n_full])
+
+
+def spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spec, synth_kw):
+    """The elliptic weight family for each filter order in ``weight_orders``, verified
+    synthesis on ``G``, then :func:`controller_order_search` on the complete model ``G_full``.
+
+    Returns
+    -------
+    dict
+        ``runs`` (per weight order: ``weight_order, design`` (a :class:`~avi_helpers.design.Design`)
+        and the order search's dict, or ``error``), ``best`` (the run and row with the lowest
+        controller order meeting (40) in full on ``G_full``; ties go to the lower weight order;
+        None if none does), ``scope`` (dict).
+    """
+    runs = []
+    for wo in weight_orders:
+        p = copy.deepcopy(params)
+        p["order"] = int(wo)
+        try:
+            dz = wt.elliptic_design(G, p, **synth_kw)
+        except (ValueError, RuntimeError) as e:
+            runs.append(dict(weight_order=int(wo), error=str(e)))
+            continue
+        srch = controller_order_search(dz.result.F, dz.P, G, G_full, f_hz, spec, controller_orders)
+        runs.append(dict(weight_order=int(wo), design=dz, **srch))
+    cands = [(r["lowest"]["order"], r["weight_order"], r) for r in runs if r.get("lowest")]
+    best = None
+    if cands:
+        _, _, run = min(cands, key=lambda c: (c[0], c[1]))
+        best = dict(run=run, row=run["lowest"])
+    f = np.asarray(f_hz)
+    scope = {"weight family": "elliptic band edges, W1 = g1 EHP(f_lo) ELP(f_hi) + c1, "
+                              "W2 = g2 ELP(f_sf) + c2, V of eq. (42)",
+             "filter orders": list(map(int, weight_orders)),
+             "filter settings": f"ripple {params['rp_db']:g} dB, stopband {params['rs_db']:g} dB, "
+                                f"g1 {params['W1_gain']:g}, c1 {params['W1_floor']:g}, "
+                                f"g2 {params['W2_gain']:g}, c2 {params['W2_floor']:g}",
+             "controller orders": sorted({o for r in runs for o in r.get("orders", [])}),
+             "grid": f"{f.size} points, {f.min():g}-{f.max():g} Hz"}
+    return dict(runs=runs, best=best, scope=scope)
+
+
+def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
+    """The same design effort for several loops.
+
+    Parameters
+    ----------
+    cases : list of dict
+        Each ``{"sensor", "kind", "G" (design model), "G_full" (complete model)}``.
+    params : dict
+        Elliptic weight parameters (:func:`avi_helpers.weights.elliptic_weights`).
+    rolloffs : dict
+        Sensor -> list of ``(W2_roll_gain, W2_roll_hz)`` tried (``(0, None)``: none).
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per case and roll-off: ``sensor, kind, order, roll, gamma,
+        controller_order, stable_full, max_real_full, design, full``, or ``error``),
+        ``best`` (sensor -> the stable row with the lowest worst in-band ``|S0|``),
+        ``scope`` (dict).
+    """
+    rows = []
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    full_resp = {}
+    for c in cases:
+        gd = dsn.freqresp(c["G"], w)
+        key = id(c["G_full"])
+        if key not in full_resp:
+            full_resp[key] = dsn.freqresp(c["G_full"], w)
+        for gain, fr in rolloffs[c["sensor"]]:
+            p = copy.deepcopy(params)
+            p["W2_roll_gain"], p["W2_roll_hz"] = float(gain), fr
+            row = dict(sensor=c["sensor"], kind=c["kind"], order=c["G"].nstates,
+                       roll=(float(gain), fr))
+            try:
+                dz = wt.elliptic_design(c["G"], p, **synth_kw)
+            except (ValueError, RuntimeError) as e:
+                rows.append(dict(row, error=str(e), stable_full=False))
+                continue
+            Fa = dz.result.F
+            cl = rob.closed_loop(c["G_full"], Fa)
+            row.update(gamma=dz.result.gamma, controller_order=Fa.nstates,
+                       stable_full=cl.stable, max_real_full=float(cl.poles.real.max()),
+                       design=rob.spec_metrics(c["G"], Fa, f_hz, spec, g_resp=gd),
+                       full=rob.spec_metrics(c["G_full"], Fa, f_hz, spec, g_resp=full_resp[key]), F=Fa)
+            rows.append(row)
+    best = {}
+    for s in {c["sensor"] for c in cases}:
+        ok = [r for r in rows if r["sensor"] == s and r["stable_full"]]
+        best[s] = min(ok, key=lambda r: r["full"]["s_band_max_db"]) if ok else None
+    scope = {"weight family": "elliptic band edges (as for (40)), each sensor with its own W2 roll-off",
+             "design models": ", ".join(f"{c['sensor']} {c['kind']} {c['G'].nstates}" for c in cases),
+             "roll-offs (gain, Hz)": {k: [(g, fr) for g, fr in v] for k, v in rolloffs.items()},
+             "judged on": "the complete flexible model, closed-loop eigenvalues"}
+    return dict(rows=rows, best=best, scope=scope)
+
+
+def evaluation_grid(f_min_hz, f_max_hz, n, systems, max_damping=0.3, refine_n=80):
+    """The evaluation grid of the searches: ``n`` log-spaced points refined (``refine_n``
+    points within +-5 %) around every pole and zero of ``systems`` with damping ratio below
+    ``max_damping`` (the peaks and notches a coarse grid would miss; better damped ones are
+    resolved by the log grid).
+
+    Returns
+    -------
+    ndarray
+        Frequencies in Hz.
+    """
+    from .plotting import freq_grid
+    from .realization import zeros
+
+    ref = []
+    for s in systems:
+        for r in (np.linalg.eigvals(np.asarray(s.A)), zeros(s)):
+            r = np.asarray(r, dtype=complex)
+            r = r[(r.imag > 0) & (np.abs(r) > 0)]
+            ref.append(np.abs(r[-r.real / np.abs(r) < max_damping]) / 2 / np.pi)
+    return freq_grid(f_min_hz, f_max_hz, n, refine=np.concatenate(ref) if ref else None,
+                     refine_n=refine_n)
