@@ -25,7 +25,7 @@ from . import robustness as rob
 from . import weights as wt
 
 __all__ = ["spec40_met", "controller_order_search", "spec40_search", "sensor_search",
-           "scope_text", "clip_order", "evaluation_grid"]
+           "scope_text", "clip_order", "evaluation_grid", "design_models"]
 
 
 def clip_order(order, limit, what, notes=None):
@@ -226,3 +226,37 @@ def evaluation_grid(f_min_hz, f_max_hz, n, systems, max_damping=0.3, refine_n=80
             ref.append(np.abs(r[-r.real / np.abs(r) < max_damping]) / 2 / np.pi)
     return freq_grid(f_min_hz, f_max_hz, n, refine=np.concatenate(ref) if ref else None,
                      refine_n=refine_n)
+
+
+def design_models(G_src, order, notes=None):
+    """The two design models of Sec. 4 from the total-force model ``G_src``.
+
+    Returns ``(G, G_bt, bst, info_bt)``: ``G`` the design model, the balanced stochastic truncation to
+    ``order`` states (clipped to the numerical order, with a note) when a relative-error
+    reduction exists, else the classical one with a note saying why (for example a model with
+    zeros on the imaginary axis: a machine held by the active stage alone has a double zero of
+    the total force at ``s = 0``); ``G_bt`` the classical balanced truncation of
+    :func:`avi_helpers.design.design_model` (the paper's reduction); ``bst`` the
+    :class:`~avi_helpers.reduction.StochasticTruncation` record or None; ``info_bt`` the
+    classical truncation's record (``error``, ``bound``).
+    """
+    from .reduction import stochastic_singular_values, stochastic_truncation
+
+    notes = [] if notes is None else notes
+    try:
+        sig = stochastic_singular_values(G_src)
+    except (ValueError, RuntimeError) as err:
+        sig, why = None, str(err)
+    if sig is not None:
+        n_lim = int(np.sum(sig > 1e-12 * sig[0])) if sig.size else 0
+        order = clip_order(order, max(n_lim, 1), "design_model_order", notes)
+        bst = stochastic_truncation(G_src, order)
+        G_bt, info = dsn.design_model(G_src, order=order)
+        return bst.sys, G_bt, bst, info
+    from .reduction import hankel_singular_values
+    hsv = hankel_singular_values(G_src)
+    order = clip_order(order, max(int(np.sum(hsv > 1e-12 * hsv[0])), 1), "design_model_order", notes)
+    notes.append(f"no relative-error reduction of this model ({why}); the design model is the "
+                 "classical balanced truncation")
+    G_bt, info = dsn.design_model(G_src, order=order)
+    return G_bt, G_bt, None, info
