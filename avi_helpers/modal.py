@@ -20,6 +20,8 @@ __all__ = [
     "ModalData",
     "check_finite",
     "undamped_modes",
+    "mass_normalised_modes",
+    "zero_frequency_tol",
     "modal_data",
     "damped_poles",
     "light_damping_poles",
@@ -101,12 +103,21 @@ class MechanicalSystem:
     name: str = "system"
 
     def __post_init__(self):
+        for nm in ("M", "C", "K", "q", "v", "k", "c"):
+            a = np.asarray(getattr(self, nm))
+            if a.dtype.kind == "c":
+                raise ValueError(f"{nm} is complex (dtype {a.dtype}); the model must be real: "
+                                 "an imaginary part (e.g. hysteretic damping K(1 + i eta)) is "
+                                 "never dropped silently; model the damping with a viscous C")
         for nm in ("M", "C", "K"):
             a = check_finite(nm, getattr(self, nm)).astype(float)
             if a.ndim != 2 or a.shape[0] != a.shape[1]:
                 raise ValueError(f"{nm} must be a square matrix, got shape {a.shape}")
             setattr(self, nm, a)
         n = self.M.shape[0]
+        if n == 0:
+            raise ValueError("M is empty (0 DOFs): a system needs at least one degree of "
+                             "freedom")
         for nm in ("C", "K"):
             if getattr(self, nm).shape != (n, n):
                 raise ValueError(f"{nm} has shape {getattr(self, nm).shape}, M has {(n, n)}")
@@ -175,24 +186,61 @@ class ModalData:
         return np.abs(self.xq / self.mu)
 
 
+def zero_frequency_tol(lam_max, n):
+    """Largest ``omega^2`` that counts as a rigid-body (zero-frequency) mode.
+
+    The eigenvalues of the symmetric-definite pencil ``(K, M)`` are computed with an absolute
+    error of a small multiple of ``eps * lambda_max`` (backward stability of the Cholesky-based
+    solver): an eigenvalue below ``16 sqrt(n) eps lambda_max`` cannot be told from zero, any
+    larger one is a genuine (if soft) mode. On ``K = diag(1e-4, 2.25e8, 1)``, ``M = I`` the
+    threshold is about 1e-6, so the 0.01 rad/s mode stays a mode.
+    """
+    return 16.0 * np.sqrt(max(int(n), 1)) * np.finfo(float).eps * max(float(lam_max), 0.0)
+
+
+def _pencil_modes(M, K):
+    M = check_finite("M", M)
+    K = check_finite("K", K)
+    for nm, a in (("M", M), ("K", K)):
+        if a.dtype.kind == "c":
+            raise ValueError(f"{nm} is complex; the model must be real (an imaginary part, "
+                             "e.g. hysteretic damping, is never dropped silently)")
+    lam, X = sla.eigh(K, M)
+    n = lam.size
+    if n == 0:
+        return lam, X
+    lam_max = max(abs(lam).max(), np.finfo(float).tiny)
+    # the PSD tolerance of MechanicalSystem: anything more negative is not round-off
+    if lam.min() < -1e-10 * n * lam_max:
+        raise ValueError(f"K is not positive semi-definite: (K, M) has the eigenvalue "
+                         f"{lam.min():.4g}")
+    lam = np.where(lam <= zero_frequency_tol(lam_max, n), 0.0, lam)
+    return lam, X
+
+
 def undamped_modes(M, K):
     """Undamped natural frequencies and mode shapes, eq. (4).
 
     Returns
     -------
     omega0 : (n,) ndarray
-        Natural frequencies in rad/s, ascending; tiny negative eigenvalues of a
-        semi-definite K (rigid-body modes) are set to 0.
+        Natural frequencies in rad/s, ascending; eigenvalues ``omega^2`` at round-off level
+        (below :func:`zero_frequency_tol`: rigid-body modes of a semi-definite K) are set to 0,
+        every larger one is kept, however small.
     X : (n, n) ndarray
         Mode shapes as columns, each scaled so that its largest-magnitude entry is +1.
     """
-    M = check_finite("M", M)
-    K = check_finite("K", K)
-    lam, X = sla.eigh(K, M)
-    scale = max(abs(lam).max(), 1.0)
-    lam = np.where(lam < 1e-12 * scale, 0.0, lam)
+    lam, X = _pencil_modes(M, K)
+    if lam.size == 0:
+        return np.sqrt(lam), X
     idx = np.argmax(np.abs(X), axis=0)
     X = X / X[idx, np.arange(X.shape[1])]
+    return np.sqrt(lam), X
+
+
+def mass_normalised_modes(M, K):
+    """As :func:`undamped_modes`, with the mode shapes mass-normalised (``Phi^T M Phi = I``)."""
+    lam, X = _pencil_modes(M, K)
     return np.sqrt(lam), X
 
 

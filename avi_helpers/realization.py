@@ -9,6 +9,16 @@ makes the per-mode Gramians comparable across modes.
 
 Frequency responses of a modal model are a vectorised sum of its modal terms (about 20x
 faster than ``control.frequency_response`` at 1e4 points on 84 states, see ``benchmarks/``).
+
+Accuracy on structures with stiff and soft parts. The states ``[x, x']`` of
+:func:`first_order_ss` differ in size by the natural frequencies; when these span many decades
+(1e-2 to 1e4 rad/s, say) no diagonal scaling suits every mode, the eigenvectors of ``A`` are
+ill-conditioned and the soft modes' poles lose most of their digits. A model returned by
+:func:`first_order_ss` therefore remembers the mechanical system it came from, and
+:func:`frequency_response`, :class:`ModalForm` and the norms of :mod:`avi_helpers.reduction`
+work on the same transfer function in scaled undamped-modal coordinates
+(:func:`modal_coordinates_ss`: states ``omega_r eta_r`` and ``eta_r'``), where ``A`` is close to
+normal. The memory is dropped as soon as the model's matrices change.
 """
 
 from dataclasses import dataclass
@@ -18,10 +28,11 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .modal import MechanicalSystem, check_finite
+from .modal import MechanicalSystem, check_finite, mass_normalised_modes
 
-__all__ = ["first_order_ss", "ModalForm", "frequency_response", "is_stable", "zeros",
-           "pole_zero_distance"]
+__all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source",
+           "working_realization", "ModalForm",
+           "frequency_response", "is_stable", "zeros", "pole_zero_distance"]
 
 _OUTPUTS = ("force", "accel", "disp")
 
@@ -60,7 +71,78 @@ def first_order_ss(system, output="force"):
     else:
         C = np.concatenate([system.v, np.zeros(n)])[None, :]
         D = np.array([[0.0]])
-    return control.ss(A, B, C, D)
+    G = control.ss(A, B, C, D)
+    G.second_order = _SecondOrder(system, output, *(np.array(m, dtype=float, copy=True)
+                                                    for m in (G.A, G.B, G.C, G.D)))
+    return G
+
+
+@dataclass
+class _SecondOrder:
+    system: MechanicalSystem
+    output: str
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def second_order_source(sys):
+    """The ``(MechanicalSystem, output)`` a state-space model was built from by
+    :func:`first_order_ss`, or None (any other model, or one whose matrices have changed since).
+    """
+    rec = getattr(sys, "second_order", None)
+    if not isinstance(rec, _SecondOrder):
+        return None
+    for name in ("A", "B", "C", "D"):
+        if not np.array_equal(np.asarray(getattr(sys, name), dtype=float), getattr(rec, name)):
+            return None
+    return rec.system, rec.output
+
+
+def modal_coordinates_ss(system, output="force"):
+    """The model of :func:`first_order_ss` in scaled undamped-modal coordinates.
+
+    With the mass-normalised modes ``x = Phi eta`` of eq. (4) (``Phi^T K Phi = Omega^2``,
+    ``Phi^T M Phi = I``) the states are ``z = [S eta, eta']``, ``S = diag(s_r)``,
+    ``s_r = omega_r`` (1 for a rigid-body mode), so that
+
+    ``A = [[0, S], [-Omega^2 S^-1, -Phi^T C Phi]]``, ``B = [0; Phi^T q]``:
+
+    ``A`` is close to normal for light damping, whatever the spread of the natural
+    frequencies, and its eigen-decomposition is accurate. The transfer function is that of
+    :func:`first_order_ss` (same output equations, eqs. (8) and (10)).
+
+    Returns
+    -------
+    sys : control.StateSpace
+    T : (2n, 2n) ndarray
+        ``[x; x'] = T z``.
+    """
+    if not isinstance(system, MechanicalSystem):
+        raise ValueError(f"expected a MechanicalSystem, got {type(system).__name__}")
+    if output not in _OUTPUTS:
+        raise ValueError(f"output must be one of {_OUTPUTS}, got {output!r}")
+    n = system.n
+    omega, Phi = mass_normalised_modes(system.M, system.K)
+    om2 = omega**2
+    S = np.where(omega > 0, omega, 1.0)
+    Ch = Phi.T @ system.C @ Phi
+    Ch = 0.5 * (Ch + Ch.T)
+    A = np.block([[np.zeros((n, n)), np.diag(S)], [-np.diag(om2 / S), -Ch]])
+    pq, pv = Phi.T @ system.q, Phi.T @ system.v
+    B = np.concatenate([np.zeros(n), pq])[:, None]
+    if output == "force":
+        C = np.concatenate([-system.k * pq / S, -system.c * pq])[None, :]
+        D = np.array([[1.0]])
+    elif output == "accel":
+        C = np.concatenate([-pv * om2 / S, -pv @ Ch])[None, :]
+        D = np.array([[pv @ pq]])
+    else:
+        C = np.concatenate([pv / S, np.zeros(n)])[None, :]
+        D = np.array([[0.0]])
+    T = np.block([[Phi / S[None, :], np.zeros((n, n))], [np.zeros((n, n)), Phi]])
+    return control.ss(A, B, C, D), T
 
 
 def is_stable(sys, margin=0.0):
@@ -77,20 +159,17 @@ def _siso(sys, who):
 def frequency_response(sys, w):
     """Complex frequency response ``G(i w)`` of a SISO state-space system at ``w`` (rad/s).
 
-    Balances ``A`` (diagonal scaling), diagonalises it once and sums the modal terms; falls
-    back to a solve per frequency when the eigenvectors are still ill-conditioned
-    (a nearly defective ``A``).
+    A model from :func:`first_order_ss` is evaluated in its scaled modal coordinates
+    (:func:`modal_coordinates_ss`), any other one after balancing ``A`` (diagonal scaling);
+    ``A`` is diagonalised once and the modal terms summed; a solve per frequency is the
+    fallback when the eigenvectors are still ill-conditioned (a nearly defective ``A``).
     """
     _siso(sys, "frequency_response")
     w = check_finite("w", np.asarray(w, dtype=float))
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    A, B, C, D = working_realization(sys)
     s = 1j * w
     if A.shape[0] == 0:
         return np.full(w.shape, D[0, 0], dtype=complex)
-    # diagonal balancing in powers of 2 (exact): the states [x, x'] of a structural model differ
-    # in size by about its highest natural frequency, which spoils the eigenvectors' condition
-    _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
-    A, B, C = A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :]
     lam, V = np.linalg.eig(A)
     # the modal sum loses about cond(V) * eps relative: use it only when V is well conditioned
     if np.linalg.cond(V) < 1e6:
@@ -99,6 +178,27 @@ def frequency_response(sys, w):
         return (cv * vb) @ (1.0 / (s[None, :] - lam[:, None])) + D[0, 0]
     eye = np.eye(A.shape[0])
     return np.array([(C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s]) + D[0, 0]
+
+
+def working_realization(sys, with_transform=False):
+    """``(A, B, C, D)`` of a realisation of ``sys`` fit for eigen-decompositions (and the
+    transform ``x_sys = T x_work`` if asked): the scaled modal coordinates of a model from
+    :func:`first_order_ss` (:func:`modal_coordinates_ss`), else ``sys`` balanced by an exact
+    diagonal scaling (LAPACK ``gebal``, powers of 2). The transfer function is unchanged."""
+    src = second_order_source(sys)
+    if src is not None:
+        work, T = modal_coordinates_ss(*src)
+        mats = tuple(np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
+        return (mats, T) if with_transform else mats
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if A.shape[0] == 0:
+        d = np.ones(0)
+    else:
+        # diagonal balancing in powers of 2 (exact): the states [x, x'] of a structural model
+        # differ in size by about its highest natural frequency
+        _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
+        A, B, C = A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :]
+    return ((A, B, C, D), np.diag(d)) if with_transform else (A, B, C, D)
 
 
 @dataclass
@@ -122,7 +222,9 @@ class ModalForm:
     sys : control.StateSpace
         The block-diagonal realisation, same D.
     T : ndarray
-        Similarity transform, ``x_original = T z``.
+        Similarity transform, ``x_original = T z``. The eigen-decomposition is done in the
+        scaled modal coordinates of a model from :func:`first_order_ss`, else on the balanced
+        ``A``; ``T`` includes that change of coordinates.
     poles : ndarray
         One pole per mode, ``Im >= 0``, sorted by ``Im`` (real poles first, by magnitude).
     f_hz, f_damped_hz, zeta : ndarray
@@ -134,7 +236,9 @@ class ModalForm:
         if not isinstance(sys, control.StateSpace):
             raise ValueError(f"expected a control.StateSpace, got {type(sys).__name__}")
         _siso(sys, "ModalForm")
-        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+        (A, B, C, D), T0 = working_realization(sys, with_transform=True)
+        if A.shape[0] == 0:
+            raise ValueError("the system has no states: there are no modes")
         lam, V = np.linalg.eig(A)
         cond = np.linalg.cond(V)
         if not np.isfinite(cond) or cond > cond_max:
@@ -188,12 +292,12 @@ class ModalForm:
                 Bm[blk.idx.start + 1] = 0.0
             else:
                 Ab[blk.idx, blk.idx] = p.real
-        self.T = T
+        self.T = T0 @ T
         self._blocks = blocks
         self.sys = control.ss(Ab, Bm, Cm, D)
         self.D = float(D[0, 0])
         self.poles = np.array([b.pole for b in blocks])
-        self._verify(sys)
+        self._verify(control.ss(A, B, C, D))
 
     def _verify(self, original, rtol=1e-7):
         """Check the modal realisation against the original at and around its poles."""

@@ -12,7 +12,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .realization import ModalForm, is_stable
+from .realization import ModalForm, is_stable, working_realization
 
 __all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
            "balanced_truncation", "BalancedTruncation", "modal_truncation", "ModalTruncation",
@@ -34,24 +34,154 @@ def require_stable(sys, what="system"):
 
 
 def hinf_norm(sys, tol=1e-10, return_freq=False):
-    """H-infinity norm, eq. (32), by slycot's ``ab13dd`` (Bruinsma-Steinbuch), tolerance ``tol``.
+    """H-infinity norm, eq. (32): ``sup_w sigma_max(G(i w))`` of a stable system.
+
+    The peak is searched on an accurate frequency response (a model from
+    :func:`~avi_helpers.realization.first_order_ss` in its scaled modal coordinates, any other
+    one balanced and diagonalised, or solved per frequency if nearly defective): at zero
+    frequency, at every pole's natural and damped frequency and on a +/- 4 half-bandwidth
+    comb around it, on a log grid, and at infinity (``sigma_max(D)``); each local maximum is
+    refined by Brent's method. The candidate ``gamma`` is then tested with the Hamiltonian
+    matrix of the level set ``sigma_max(G(i w)) = gamma (1 + tol)`` (Boyd-Balakrishnan /
+    Bruinsma-Steinbuch): the frequencies of its (numerically) imaginary eigenvalues and the
+    midpoints between them are searched too, until no frequency raises the value by more
+    than ``tol`` relative. The returned value is attained at the returned frequency (a lower
+    bound up to the round-off of the frequency response); slycot's ``ab13dd`` (behind
+    ``control.linfnorm``) is not used: it under-estimated lightly damped peaks by up to 3e-3
+    relative and over-estimated an error system at its round-off level.
 
     Parameters
     ----------
     sys : control.StateSpace
         Stable system (an unstable one is refused: its L-inf norm is not an H-inf norm).
     tol : float
-        Relative accuracy of the norm.
+        Relative accuracy of the norm (at least 1e-14).
     return_freq : bool
-        Also return the frequency (rad/s) of the peak.
+        Also return the frequency (rad/s) of the peak (``inf`` if the supremum is
+        ``sigma_max(D)``, approached at infinite frequency).
     """
     require_stable(sys)
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be positive, got {tol!r}")
+    tol = max(float(tol), 1e-14)
+    D = np.asarray(sys.D, dtype=float)
+    d_norm = float(np.linalg.norm(D, 2)) if D.size else 0.0
     if sys.nstates == 0:
-        val, wpk = float(np.linalg.norm(np.asarray(sys.D), 2)), 0.0
-    else:
-        val, wpk = control.linfnorm(sys, tol=tol)
-        val, wpk = float(val), float(wpk)
+        return (d_norm, 0.0) if return_freq else d_norm
+    ev = _FrequencyEvaluator(sys)
+    val, wpk = ev.peak(tol)
+    if d_norm >= val:
+        val, wpk = d_norm, np.inf
     return (val, wpk) if return_freq else val
+
+
+class _FrequencyEvaluator:
+    """sigma_max(G(i w)) of a stable system on an accurate realisation, and its peak search."""
+
+    def __init__(self, sys):
+        A, B, C, D = working_realization(sys)
+        self.A, self.B, self.C, self.D = A, B, C, D
+        self.n = A.shape[0]
+        lam, V = np.linalg.eig(A)
+        self.lam = lam
+        self.modal = bool(np.isfinite(np.linalg.cond(V)) and np.linalg.cond(V) < 1e8)
+        if self.modal:
+            self.CV = C @ V
+            self.VB = np.linalg.solve(V, B)
+        else:
+            self.H, self.Q = sla.hessenberg(A, calc_q=True)
+            self.QB, self.CQ = self.Q.T @ B, C @ self.Q
+
+    def response(self, w):
+        """``G(i w)`` for a 1-D array ``w``, shape ``(len(w), p, m)``."""
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        if self.modal:
+            r = 1.0 / (1j * w[:, None] - self.lam[None, :])              # (nw, n)
+            return np.einsum("pk,wk,km->wpm", self.CV, r, self.VB) + self.D[None]
+        eye = np.eye(self.n)
+        return np.array([self.CQ @ np.linalg.solve(1j * wi * eye - self.H, self.QB)
+                         for wi in w]) + self.D[None]
+
+    def sigma(self, w):
+        G = self.response(w)
+        if G.shape[1] == 1 and G.shape[2] == 1:
+            return np.abs(G[:, 0, 0])
+        return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+    def _refine(self, wl, wc, wh):
+        """Brent's maximisation of sigma on [wl, wh] around the grid maximum wc."""
+        from scipy.optimize import minimize_scalar
+
+        f_c = float(self.sigma([wc])[0])
+        if wh <= wl:
+            return f_c, wc
+        res = minimize_scalar(lambda x: -float(self.sigma([x])[0]), bounds=(wl, wh),
+                              method="bounded",
+                              options=dict(xatol=max(1e-13 * wh, 1e-300), maxiter=200))
+        f_r = -float(res.fun)
+        return (f_r, float(res.x)) if f_r > f_c else (f_c, wc)
+
+    def _search(self, grid):
+        """Refine every local maximum of sigma on ``grid`` within half of the best value."""
+        grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
+        vals = self.sigma(grid)
+        best_i = int(np.argmax(vals))
+        best = (float(vals[best_i]), float(grid[best_i]))
+        n = grid.size
+        for i in range(n):
+            left = vals[i - 1] if i > 0 else -np.inf
+            right = vals[i + 1] if i < n - 1 else -np.inf
+            if vals[i] >= left and vals[i] >= right and vals[i] >= 0.5 * best[0]:
+                wl = grid[i - 1] if i > 0 else grid[i]
+                wh = grid[i + 1] if i < n - 1 else grid[i]
+                cand = self._refine(wl, grid[i], wh)
+                if cand[0] > best[0]:
+                    best = cand
+        return best
+
+    def _hamiltonian_freqs(self, gamma):
+        """Frequencies where sigma_max(G(i w)) = gamma: the imaginary eigenvalues of the
+        Hamiltonian matrix (with a loose test for 'imaginary': a false one only costs an
+        evaluation)."""
+        A, B, C, D = self.A, self.B, self.C, self.D
+        m, p = B.shape[1], C.shape[0]
+        R = gamma**2 * np.eye(m) - D.T @ D
+        S = gamma**2 * np.eye(p) - D @ D.T
+        try:
+            Ri = np.linalg.inv(R)
+            Si = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            return np.zeros(0)
+        Ah = A + B @ Ri @ D.T @ C
+        H = np.block([[Ah, gamma * B @ Ri @ B.T], [-gamma * C.T @ Si @ C, -Ah.T]])
+        mu = np.linalg.eigvals(H)
+        scale = max(np.abs(mu).max(), 1e-300)
+        on_axis = np.abs(mu.real) <= 1e-6 * np.maximum(np.abs(mu), 1e-8 * scale)
+        return np.unique(np.abs(mu[on_axis].imag))
+
+    def peak(self, tol):
+        lam = self.lam
+        mag, wd, hb = np.abs(lam), np.abs(lam.imag), np.abs(lam.real)
+        pos = mag[mag > 0]
+        lo = pos.min() if pos.size else 1.0
+        hi = pos.max() if pos.size else 1.0
+        comb = (wd[:, None] + hb[:, None] * np.linspace(-4, 4, 17)[None, :]).ravel()
+        grid = np.concatenate([[0.0], mag, wd, comb,
+                               np.geomspace(lo / 100, hi * 100,
+                                            max(50, int(20 * np.log10(1e4 * hi / lo))))])
+        best = self._search(grid)
+        for _ in range(30):
+            gamma = best[0] * (1 + tol)
+            wx = self._hamiltonian_freqs(gamma) if gamma > 0 else np.zeros(0)
+            if wx.size == 0:
+                break
+            mids = 0.5 * (wx[1:] + wx[:-1]) if wx.size > 1 else np.zeros(0)
+            cand = self._search(np.concatenate([wx, mids, wx * (1 - 1e-6), wx * (1 + 1e-6),
+                                                [best[1]]]))
+            if cand[0] <= best[0] * (1 + tol):
+                break
+            best = cand
+        return best
 
 
 def gramians(sys):
@@ -75,14 +205,73 @@ def _sqrt_factor(W):
 
 def hankel_singular_values(sys):
     """Hankel singular values, descending: ``sqrt(eig(W_c W_o))`` computed as the singular values
-    of ``L_o^T L_c`` (real and non-negative by construction), in the real modal form when
-    the system is SISO and diagonalisable (HSVs are realisation-invariant)."""
-    Wc, Wo = gramians(_well_conditioned(sys))
-    return np.linalg.svd(_sqrt_factor(Wo).T @ _sqrt_factor(Wc), compute_uv=False)
+    of ``L_o^T L_c`` (real and non-negative by construction).
+
+    HSVs are realisation-invariant, so the Gramians are solved where the Lyapunov equations
+    are well conditioned: in the real modal form when the system is SISO and diagonalisable
+    (for a model from :func:`~avi_helpers.realization.first_order_ss`, built in its scaled
+    modal coordinates), else on the balanced ``A``; in both cases after a diagonal scaling
+    that equalises the diagonals of the two Gramians.
+    """
+    A, B, C, D, _ = _gramian_realization(sys)
+    _, _, (Lc, Lo) = _scaled_gramian_factors(A, B, C)
+    return np.linalg.svd(Lo.T @ Lc, compute_uv=False)
+
+
+def _gramian_realization(sys):
+    """``(A, B, C, D, T)`` of a realisation of ``sys`` (``x_sys = T x``) in which Gramians are
+    accurate: the real modal form of a SISO diagonalisable system, else the working
+    realisation of :func:`~avi_helpers.realization.working_realization`."""
+    require_stable(sys)
+    if sys.ninputs == 1 and sys.noutputs == 1 and sys.nstates > 0:
+        try:
+            mf = ModalForm(sys)
+            A, B, C, D = (np.asarray(m, dtype=float) for m in (mf.sys.A, mf.sys.B, mf.sys.C,
+                                                                mf.sys.D))
+            return A, B, C, D, np.asarray(mf.T)
+        except (ValueError, RuntimeError):
+            pass
+    (A, B, C, D), T = working_realization(sys, with_transform=True)
+    return A, B, C, D, T
+
+
+def _scaled_gramian_factors(A, B, C):
+    """Gramian factors after the diagonal scaling ``x = S x'`` that makes ``diag(W_c) =
+    diag(W_o)``; returns ``(S, (A', B', C'), (L_c, L_o))`` in the scaled coordinates."""
+    n = A.shape[0]
+    Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
+    Wo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
+    dc, do = np.abs(np.diag(Wc)), np.abs(np.diag(Wo))
+    S = np.ones(n)
+    ok = (dc > 0) & (do > 0)
+    S[ok] = (dc[ok] / do[ok]) ** 0.25
+    As, Bs, Cs = A * (1.0 / S)[:, None] * S[None, :], B / S[:, None], C * S[None, :]
+    Wc = sla.solve_continuous_lyapunov(As, -Bs @ Bs.T)
+    Wo = sla.solve_continuous_lyapunov(As.T, -Cs.T @ Cs)
+    Wc, Wo = 0.5 * (Wc + Wc.T), 0.5 * (Wo + Wo.T)
+    return S, (As, Bs, Cs), (_sqrt_factor(Wc), _sqrt_factor(Wo))
+
+
+def _balance_once(A, B, C, keep=None):
+    """One square-root balancing step on the states ``keep`` (default all): returns
+    ``(hsv, T, Tinv)`` with ``x = T x_b`` (``T`` has ``len(keep)`` columns)."""
+    S, (As, Bs, Cs), (Lc, Lo) = _scaled_gramian_factors(A, B, C)
+    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    n = A.shape[0]
+    hsv = hsv[:n]
+    keep = np.arange(n) if keep is None else keep
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        si = 1.0 / np.sqrt(hsv[keep])
+        T = (Lc @ Vt[keep].T * si) * S[:, None]
+        Tinv = ((U[:, keep] * si).T @ Lo.T) / S[None, :]
+    return hsv, T, Tinv
 
 
 def balanced_realization(sys, rtol=1e-12):
     """Square-root balanced realisation of a stable, minimal system.
+
+    The Gramians are solved in an accurate realisation (see :func:`hankel_singular_values`);
+    a second balancing step on the result removes most of the first step's round-off.
 
     Returns
     -------
@@ -98,20 +287,20 @@ def balanced_realization(sys, rtol=1e-12):
     ValueError
         If the system is unstable or not minimal (an HSV below ``rtol * hsv[0]``).
     """
-    Wc, Wo = gramians(sys)
-    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Wo)
-    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    A, B, C, D, T0 = _gramian_realization(sys)
     n = sys.nstates
-    hsv = hsv[:n]
+    hsv, T1, T1i = _balance_once(A, B, C)
     if n and hsv[-1] <= rtol * hsv[0]:
         nmin = int(np.sum(hsv > rtol * hsv[0]))
         raise ValueError(f"system is not minimal: {n} states but only {nmin} Hankel singular "
                          f"values above {rtol:g} x the largest; take a minimal realisation first")
-    si = 1.0 / np.sqrt(hsv)
-    T = Lc @ Vt[:n].T * si
-    Tinv = (U[:, :n] * si).T @ Lo.T
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    sysb = control.ss(Tinv @ A @ T, Tinv @ B, C @ T, D)
+    A1, B1, C1 = T1i @ A @ T1, T1i @ B, C @ T1
+    hsv2, T2, T2i = _balance_once(A1, B1, C1)
+    if n and hsv2[-1] > rtol * hsv2[0]:
+        T1, T1i, hsv = T1 @ T2, T2i @ T1i, hsv2
+    T = T0 @ T1
+    Tinv = T1i @ np.linalg.inv(T0)
+    sysb = control.ss(T1i @ A @ T1, T1i @ B, C @ T1, D)
     return sysb, hsv, T, Tinv
 
 
@@ -153,17 +342,6 @@ def _index_set(idx, n, what):
     return np.sort(idx)
 
 
-def _well_conditioned(sys):
-    """The real modal form of a SISO diagonalisable system (same HSVs, far better conditioned
-    Lyapunov equations for lightly damped models with widely spread poles), else ``sys``."""
-    if sys.ninputs == 1 and sys.noutputs == 1 and sys.nstates > 0:
-        try:
-            return ModalForm(sys).sys
-        except (ValueError, RuntimeError):
-            pass
-    return sys
-
-
 def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10, rtol=1e-12):
     """Balanced truncation to ``order`` states, or eliminating a chosen set of balanced states.
 
@@ -199,9 +377,8 @@ def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10, rtol=1e-12):
         eliminate = np.arange(order, n)
     eliminated = _index_set(eliminate, n, "eliminate")
     kept = np.setdiff1d(np.arange(n), eliminated)
-    work = _well_conditioned(sys)
-    Wc, Wo = gramians(work)
-    Lc, Lo = _sqrt_factor(Wc), _sqrt_factor(Wo)
+    A, B, C, D, _ = _gramian_realization(sys)
+    S, (As, Bs, Cs), (Lc, Lo) = _scaled_gramian_factors(A, B, C)
     U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
     hsv = hsv[:n]
     tiny = kept[hsv[kept] <= rtol * hsv[0]]
@@ -213,16 +390,35 @@ def balanced_truncation(sys, order=None, eliminate=None, tol=1e-10, rtol=1e-12):
     si = 1.0 / np.sqrt(hsv[kept])
     T = Lc @ Vt[kept].T * si
     Tinv = (U[:, kept] * si).T @ Lo.T
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
-    red = control.ss(Tinv @ A @ T, Tinv @ B, C @ T, D)
+    red = control.ss(Tinv @ As @ T, Tinv @ Bs, Cs @ T, D)
     bound = 2.0 * float(hsv[eliminated].sum())
     if not is_stable(red):
         raise RuntimeError("balanced truncation returned an unstable model (equal HSVs split "
                            "between kept and eliminated states?)")
-    err = hinf_norm(_difference(sys, red), tol=tol) if eliminated.size else 0.0
-    if err > bound * (1 + 1e-6) + 1e-12 * hsv[0]:
-        raise RuntimeError(f"balanced truncation error {err:.6g} exceeds its bound {bound:.6g}")
+    if not eliminated.size:
+        return BalancedTruncation(red, hsv, kept, eliminated, bound, 0.0)
+    err = hinf_norm(_difference(control.ss(As, Bs, Cs, D), red), tol=tol)
+    slack = _hsv_accuracy(As, Bs, Cs, Lc, Lo, hsv, eliminated) + 2 * tol * max(err, bound)
+    if err > bound + slack:
+        raise RuntimeError(f"balanced truncation error {err:.6g} exceeds its bound {bound:.6g} "
+                           f"by more than the computation's accuracy {slack:.3g}")
     return BalancedTruncation(red, hsv, kept, eliminated, bound, err)
+
+
+def _hsv_accuracy(A, B, C, Lc, Lo, hsv, idx):
+    """An estimate of the error of ``2 sum(hsv[idx])`` from the Lyapunov residuals of the
+    computed Gramians: ``||dW|| <= ||R|| / sep`` with ``sep = 2 min |Re lambda|`` (exact for
+    normal ``A``; nearly so in the modal form), and ``d sigma_k <= (||dWc|| ||Wo|| +
+    ||Wc|| ||dWo||) / (2 sigma_k)``."""
+    Wc, Wo = Lc @ Lc.T, Lo @ Lo.T
+    Rc = A @ Wc + Wc @ A.T + B @ B.T
+    Ro = A.T @ Wo + Wo @ A + C.T @ C
+    sep = 2 * np.abs(np.linalg.eigvals(A).real).min()
+    dWc, dWo = np.linalg.norm(Rc, 2) / sep, np.linalg.norm(Ro, 2) / sep
+    nWc, nWo = np.linalg.norm(Wc, 2), np.linalg.norm(Wo, 2)
+    sig = np.maximum(hsv[idx], 1e-300)
+    return float(2 * np.sum(np.minimum((dWc * nWo + nWc * dWo) / (2 * sig),
+                                       np.sqrt(dWc * nWo + nWc * dWo))))
 
 
 def _difference(g1, g2):
