@@ -56,9 +56,14 @@ A folder of Matrix Market files (``load_model`` is given the folder)::
 Other ``.mtx`` names and other keys of ``model.json`` are refused; other files are
 ignored. A vector given both as ``.mtx`` and in ``model.json`` is refused.
 
-Every DOF must carry mass (``M`` positive definite): condense massless DOFs (e.g. the
-rotations of a lumped-mass model) out of the model before writing the file, by static
-(Guyan) condensation in your FE code.
+Massless DOFs (e.g. the rotations of a lumped-mass model: rows and columns of ``M`` that
+are all zero) are condensed statically (Guyan) before anything else, with a printed note of
+how many: ``x_s = -K_ss^-1 K_sm x_m``, ``K_r = K_mm - K_ms K_ss^-1 K_sm``, the sensor
+``v_r = v_m - K_ms K_ss^-1 v_s``. This is exact when the massless DOFs carry no damping and no
+actuator load, and only then is it done: a model whose ``M`` is singular otherwise is refused
+with the reason (damping or actuator load on a massless DOF; a massless mechanism, ``K_ss``
+singular; a singular ``M`` whose null space is not a set of DOFs). ``zeta`` then counts the
+modes of the condensed model.
 
 Checks
 ------
@@ -86,7 +91,8 @@ modes (default 40, or all modes below ``f_max_hz``, counted by the same inertia)
 a shift-invert Lanczos solve (``scipy.sparse.linalg.eigsh``) with that factorisation.
 The reduced system is in modal coordinates: ``M = I``, ``K = diag(omega^2)``, ``C`` the
 projected damping matrix (or ``diag(2 zeta omega)``), ``q`` and ``v`` projected; numerical
-rigid-body eigenvalues (below ``1e-12`` of the largest eigenvalue, as in
+rigid-body eigenvalues (at round-off level, below
+:func:`~avi_helpers.modal.zero_frequency_tol`, as in
 :func:`~avi_helpers.modal.undamped_modes`) are set to exactly 0.
 
 Static correction. Modal truncation drops the static (residual) flexibility of the
@@ -113,6 +119,7 @@ the actuator does not load, it is zero in both.
 
 from dataclasses import dataclass, field
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -120,7 +127,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .modal import MechanicalSystem
+from .modal import MechanicalSystem, zero_frequency_tol
 from .paths import REPO_ROOT
 
 __all__ = ["ModelFileError", "LoadedModel", "resolve_model_path", "load_model", "model_plants",
@@ -137,7 +144,7 @@ DEFAULT_N_MODES = 40
 _MATRICES = ("M", "K", "C")
 _CSR_PARTS = ("data", "indices", "indptr", "shape")
 _SYM_RTOL = 1e-9          # symmetry tolerance, as in MechanicalSystem
-_RIGID_RTOL = 1e-12       # zero-frequency threshold on omega^2, as in modal.undamped_modes
+_NEG_RTOL = 1e-12         # a pencil eigenvalue below -_NEG_RTOL lambda_max: K is not PSD
 _SHIFT_RTOL = 1e-9        # the shift tau of the shift-invert solve, relative to lambda_max
 _ORTHO_RTOL = 1e-8        # "orthogonal to every retained mode"
 _MAX_MODES = 400          # most modes a reduction may keep
@@ -181,7 +188,7 @@ class LoadedModel:
     n_dof_original : int
         DOFs of the file's model.
     n_modes : int
-        Eigenmodes in ``system`` (``n_dof_original`` if not reduced); the static-correction
+        Eigenmodes in ``system`` (``system.n`` if not reduced); the static-correction
         pseudo-mode, if any, is not counted.
     f_max_hz : float
         Highest natural frequency among those eigenmodes (Hz).
@@ -197,7 +204,11 @@ class LoadedModel:
         True if the file held sparse matrices.
     basis : ndarray or None
         ``(n_dof_original, system.n)``: physical DOFs ``x = basis @ eta`` of the modal
-        coordinates ``eta`` (None if not reduced).
+        coordinates ``eta`` (None if not reduced; condensed massless DOFs are recovered
+        statically).
+    condensed_dofs : ndarray of int
+        The file's massless DOFs, condensed statically (Guyan) before the analysis (see
+        the module docstring); ``system`` has the others, in the file's order.
     """
 
     system: MechanicalSystem
@@ -213,6 +224,13 @@ class LoadedModel:
     damping: str = "none"
     sparse: bool = False
     basis: np.ndarray = field(default=None, repr=False)
+    condensed_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int),
+                                       repr=False)
+
+    @property
+    def n_condensed(self):
+        """Massless DOFs of the file condensed statically (Guyan) before the analysis."""
+        return int(np.size(self.condensed_dofs))
 
     @property
     def name(self):
@@ -228,33 +246,52 @@ class LoadedModel:
                    f"{self.f_max_hz:.4g} Hz")
             if self.static_correction:
                 how += f" + static correction ({self.f_correction_hz:.4g} Hz)"
+        if self.n_condensed:
+            how += f"; {self.n_condensed} massless DOF(s) condensed statically"
         return f"{self.name} ({self.source.name}): {how}"
 
 
 # ----------------------------------------------------------------------------- reading
 
+_ZIP_MAGIC = b"PK\x03\x04"
+_ZIP_EMPTY = b"PK\x05\x06"
+_NPY_MAGIC = b"\x93NUMPY"
+
+
 def _read_npz(path):
     try:
-        z = np.load(path, allow_pickle=False)
-    except Exception as err:   # any failure to open is a corrupt or foreign file
-        raise ModelFileError(path, f"cannot read the file as .npz ({type(err).__name__}: "
-                                   f"{err})") from None
-    if not isinstance(z, np.lib.npyio.NpzFile):
+        with open(path, "rb") as fh:
+            head = fh.read(6)
+    except OSError as err:
+        raise ModelFileError(path, f"cannot open the file ({err.strerror})") from None
+    if head.startswith(_NPY_MAGIC):
         raise ModelFileError(path, "is a single .npy array, not an .npz archive of named "
                                    "arrays (write it with numpy.savez)")
+    if not (head.startswith(_ZIP_MAGIC) or head.startswith(_ZIP_EMPTY)):
+        raise ModelFileError(path, "cannot read the file as .npz: it is not a zip archive "
+                                   f"(first bytes {head[:4]!r}; numpy.savez writes a zip "
+                                   "archive of .npy arrays)")
     out = {}
-    with z:
-        for key in z.files:
-            try:
-                out[key] = z[key]
-            except ValueError as err:
-                if "pickle" in str(err):
-                    raise ModelFileError(path, f"{key} is an object array (stored by "
-                                               "pickling); store numeric arrays", key) from None
-                raise ModelFileError(path, f"cannot read array {key} ({err})", key) from None
-            except Exception as err:
-                raise ModelFileError(path, f"cannot read array {key}, the file is corrupt "
-                                           f"({type(err).__name__}: {err})", key) from None
+    with open(path, "rb") as fh:            # closed on every path, also when reading fails
+        try:
+            z = np.load(fh, allow_pickle=False)
+        except Exception as err:   # any failure to open is a corrupt or foreign file
+            raise ModelFileError(path, f"cannot read the file as .npz ({type(err).__name__}: "
+                                       f"{err})") from None
+        with z:
+            for key in z.files:
+                try:
+                    out[key] = z[key]
+                except ValueError as err:
+                    if "pickle" in str(err):
+                        raise ModelFileError(path, f"{key} is an object array (stored by "
+                                                   "pickling); store numeric arrays",
+                                             key) from None
+                    raise ModelFileError(path, f"cannot read array {key} ({err})",
+                                         key) from None
+                except Exception as err:
+                    raise ModelFileError(path, f"cannot read array {key}, the file is corrupt "
+                                               f"({type(err).__name__}: {err})", key) from None
     return out
 
 
@@ -562,6 +599,9 @@ def _collect(path, raw, where=None):
                                    "matrix C or modal damping ratios zeta, not both", "zeta")
     f = {"M": _matrix(src("M"), "M", raw["M"])}
     n = f["M"].shape[0]
+    if n == 0:
+        raise ModelFileError(src("M"), "M is empty (0 x 0): a model needs at least one DOF",
+                             "M")
     for X in ("K", "C"):
         if X in raw:
             f[X] = _matrix(src(X), X, raw[X])
@@ -605,10 +645,11 @@ def _reduce(path, f, lam, Phi, lam_max, solve_shift, solve_M, static_correction)
     M, K, q, v = f["M"], f["K"], f["q"], f["v"]
     n = M.shape[0]
     m = lam.size
-    if lam.min() < -_RIGID_RTOL * lam_max:
+    zero_tol = zero_frequency_tol(lam_max, n)
+    if lam.min() < -max(_NEG_RTOL * lam_max, zero_tol):
         raise ModelFileError(path, f"K is not positive semi-definite: (K, M) has the "
                                    f"eigenvalue {lam.min():.4g}", "K")
-    lam = np.where(lam <= _RIGID_RTOL * lam_max, 0.0, lam)
+    lam = np.where(lam <= zero_tol, 0.0, lam)
     n_rigid = int(np.count_nonzero(lam == 0.0))
     f_top = float(np.sqrt(lam.max()) / (2 * np.pi))
     for name, vec, who in (("q", q, "actuator excites"), ("v", v, "sensor sees")):
@@ -633,7 +674,7 @@ def _reduce(path, f, lam, Phi, lam_max, solve_shift, solve_M, static_correction)
     Kp = basis.T @ (K @ basis)
     Mp = basis.T @ (M @ basis)
     lam_r, Y = sla.eigh(0.5 * (Kp + Kp.T), 0.5 * (Mp + Mp.T))
-    lam_r = np.where(lam_r <= _RIGID_RTOL * lam_max, 0.0, lam_r)
+    lam_r = np.where(lam_r <= zero_tol, 0.0, lam_r)
     T = _normalise_signs(basis @ Y)
     nr = T.shape[1]
     omega = np.sqrt(lam_r)
@@ -680,7 +721,7 @@ def _load_dense(path, f, n_modes, f_max_hz, static_correction):
         raise ModelFileError(path, str(err), str(err).split(" ")[0]) from None
     lam, Phi = sla.eigh(K, M)
     lam_max = max(abs(lam).max(), np.finfo(float).tiny)
-    lam_z = np.where(lam <= _RIGID_RTOL * lam_max, 0.0, lam)
+    lam_z = np.where(lam <= zero_frequency_tol(lam_max, n), 0.0, lam)
     reduce_ = n_modes is not None or f_max_hz is not None
     if not reduce_:
         _no_stage_check(path, int(np.count_nonzero(lam_z == 0)), f)
@@ -877,6 +918,9 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
         raise ValueError(f"n_modes must be a positive integer, got {n_modes!r}")
     if f_max_hz is not None and not (np.isfinite(f_max_hz) and f_max_hz > 0):
         raise ValueError(f"f_max_hz must be positive and finite, got {f_max_hz!r}")
+    if path is None or not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path must be a model file or folder (str or Path), got "
+                         f"{type(path).__name__}")
     path = Path(path)
     where = None
     if path.name == "model.json" and path.is_file():   # the folder's description file
@@ -896,19 +940,30 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
         raise ModelFileError(path, f"unknown model file type {path.suffix or '(none)'!r}; "
                                    "expected .npz, .mat or a folder of .mtx files")
     f = _collect(path, raw, where)
-    n = f["M"].shape[0]
+    n_file = f["M"].shape[0]
     sparse_in = any(sp.issparse(f.get(X)) for X in _MATRICES)
+    f, massless, recover = _condense_massless(path, f)
+    n = f["M"].shape[0]
     if n_modes is not None and n_modes >= n:
         raise ValueError(f"n_modes = {n_modes} must be less than the {n} DOFs of the model")
-    if n <= dense_max:
-        arrays, rec = _load_dense(path, f, n_modes, f_max_hz, static_correction)
-    else:
+    if n > dense_max:
         if n_modes is None and f_max_hz is None:
             n_modes = min(DEFAULT_N_MODES, n - 2)
         if n_modes is not None and n_modes > n - 2:
             raise ValueError(f"n_modes = {n_modes} must be at most n - 2 = {n - 2} for a "
                              "sparse model")
-        arrays, rec = _load_sparse(path, f, n_modes, f_max_hz, static_correction)
+    try:
+        if n <= dense_max:
+            arrays, rec = _load_dense(path, f, n_modes, f_max_hz, static_correction)
+        else:
+            arrays, rec = _load_sparse(path, f, n_modes, f_max_hz, static_correction)
+    except ModelFileError as err:
+        if err.array == "M" and "positive definite" in err.problem:
+            raise ModelFileError(err.path, f"{err.problem}; M is singular or indefinite in a "
+                                           "way static condensation cannot fix (only DOFs "
+                                           "whose rows and columns of M are all zero, massless "
+                                           "DOFs, are condensed)", "M") from None
+        raise
     sys_name = name or f["name"] or (path.name if path.is_dir() else path.stem)
     try:
         system = MechanicalSystem(arrays["M"], arrays["C"], arrays["K"], arrays["q"],
@@ -916,8 +971,98 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
     except ValueError as err:
         raise ModelFileError(path, f"the {'reduced' if rec['reduced'] else ''} model is not "
                                    f"valid: {err}") from None
-    return LoadedModel(system=system, source=path, file_format=fmt, n_dof_original=n,
-                       sparse=sparse_in, **rec)
+    if massless.size and rec.get("basis") is not None:
+        rec["basis"] = recover(rec["basis"])
+    return LoadedModel(system=system, source=path, file_format=fmt, n_dof_original=n_file,
+                       sparse=sparse_in, condensed_dofs=massless, **rec)
+
+
+def _condense_massless(path, f):
+    """Static (Guyan) condensation of the massless DOFs (zero rows and columns of M).
+
+    A massless DOF without damping and without actuator load obeys an algebraic equation,
+    ``K_sm x_m + K_ss x_s = 0``: eliminating ``x_s = -K_ss^-1 K_sm x_m`` is exact, giving
+    ``K_r = K_mm - K_ms K_ss^-1 K_sm``, ``M_r = M_mm``, ``C_r = C_mm``, ``q_r = q_m`` and
+    ``v_r = v_m - K_ms K_ss^-1 v_s``. Returns ``(f, massless indices, recover)`` where
+    ``recover(X_m)`` gives the full DOFs of condensed-coordinate vectors (columns).
+    """
+    M = f["M"]
+    n = M.shape[0]
+    rowmass = (np.asarray(abs(M).sum(axis=1)).ravel() if sp.issparse(M)
+               else np.abs(M).sum(axis=1))
+    s_idx = np.flatnonzero(rowmass == 0)
+    if s_idx.size == 0:
+        return f, s_idx, None
+    m_idx = np.flatnonzero(rowmass != 0)
+    labels = f["dof_labels"]
+    which = (", ".join(labels[i] for i in s_idx[:5]) if labels is not None
+             else "index " + ", ".join(str(i) for i in s_idx[:5])) \
+        + (", ..." if s_idx.size > 5 else "")
+    if m_idx.size == 0:
+        raise ModelFileError(path, "M is zero: no DOF carries mass", "M")
+    C = f.get("C")
+    if C is not None:
+        Cs = C[s_idx] if sp.issparse(C) else C[s_idx, :]
+        if (abs(Cs).max() if sp.issparse(Cs) else np.abs(Cs).max()) > 0:
+            raise ModelFileError(path, f"M is singular: {s_idx.size} DOF(s) carry no mass "
+                                       f"({which}) and C damps them, so they have first-order "
+                                       "dynamics that static condensation cannot represent; "
+                                       "give them mass or move the damping", "M")
+    if np.any(f["q"][s_idx]):
+        raise ModelFileError(path, f"M is singular: {s_idx.size} DOF(s) carry no mass "
+                                   f"({which}) and the actuator loads them (q), so the "
+                                   "passive-stage extension q^T x would follow the actuator "
+                                   "force instantly (a feed-through eq. (8) has no term for); "
+                                   "give them mass or apply q to DOFs with mass", "M")
+
+    def part(A, r, c):
+        A = A.tocsr()[r][:, c] if sp.issparse(A) else A[np.ix_(r, c)]
+        return A.toarray() if sp.issparse(A) else np.asarray(A, dtype=float)
+
+    K = f["K"]
+    if s_idx.size * m_idx.size > 4e7:
+        raise ModelFileError(path, f"{s_idx.size} massless DOF(s) ({which}) with "
+                                   f"{m_idx.size} DOFs with mass: too large to condense "
+                                   "here; condense them in the FE code", "M")
+    Kss, Ksm = part(K, s_idx, s_idx), part(K, s_idx, m_idx)
+    try:
+        cho = sla.cho_factor(Kss)
+        ok = np.all(np.isfinite(cho[0]))
+    except (np.linalg.LinAlgError, ValueError):
+        ok = False
+    if ok:   # Cholesky succeeds on nearly singular matrices too: check the conditioning
+        d = np.abs(np.diag(cho[0]))
+        ok = d.min() > 1e-7 * d.max()
+    if not ok:
+        raise ModelFileError(path, f"M is singular in a way static condensation cannot fix: "
+                                   f"{s_idx.size} DOF(s) carry no mass ({which}) and K "
+                                   "restricted to them is singular or not positive definite "
+                                   "(a massless mechanism: nothing holds those DOFs)", "M")
+    X = sla.cho_solve(cho, Ksm)                          # K_ss^-1 K_sm
+    Kr = part(K, m_idx, m_idx) - Ksm.T @ X
+    Kr = 0.5 * (Kr + Kr.T)
+    out = dict(f)
+    out["M"] = part(M, m_idx, m_idx)
+    out["K"] = Kr
+    if C is not None:
+        out["C"] = part(C, m_idx, m_idx)
+    out["q"] = f["q"][m_idx]
+    out["v"] = f["v"][m_idx] - X.T @ f["v"][s_idx]
+    if not np.any(out["v"]):
+        raise ModelFileError(path, "v is zero after condensing the massless DOFs: the sensor "
+                                   "sees none of the DOFs with mass", "v")
+    if labels is not None:
+        out["dof_labels"] = [labels[i] for i in m_idx]
+    print(f"{Path(path).name}: {s_idx.size} massless DOF(s) ({which}) condensed statically "
+          f"(Guyan); {m_idx.size} DOFs with mass remain")
+
+    def recover(Xm):
+        full = np.zeros((n, Xm.shape[1]))
+        full[m_idx] = Xm
+        full[s_idx] = -X @ Xm
+        return full
+
+    return out, s_idx, recover
 
 
 def model_plants(model, outputs=("force", "accel")):

@@ -34,11 +34,15 @@ import scipy.sparse as sp
 
 from .paths import DATA_DIR
 
-__all__ = ["EXAMPLE_FILE", "acm_plate_element", "plate_fe", "plate_isolator",
-           "plate_isolator_system", "large_plate_isolator", "write_plate_isolator_example"]
+__all__ = ["EXAMPLE_FILE", "CHAIN_FILE", "acm_plate_element", "plate_fe", "plate_isolator",
+           "plate_isolator_system", "large_plate_isolator", "write_plate_isolator_example",
+           "chain_3dof", "write_chain_example"]
 
 #: The example model file written by :func:`write_plate_isolator_example`.
 EXAMPLE_FILE = DATA_DIR / "examples" / "plate_isolator.npz"
+
+#: The small 3-DOF chain model file written by :func:`write_chain_example`.
+CHAIN_FILE = DATA_DIR / "examples" / "chain_3dof.npz"
 
 _GAUSS5 = np.polynomial.legendre.leggauss(5)
 
@@ -279,3 +283,42 @@ def write_plate_isolator_example(path=None):
     path = EXAMPLE_FILE if path is None else path
     path.parent.mkdir(parents=True, exist_ok=True)
     return save_model(path, **plate_isolator(sparse=True))
+
+
+def chain_3dof(m=(40.0, 8.0, 20.0), k=(4.0e4, 4.0e5, 1.0e6), c=(250.0, 180.0, 500.0)):
+    """A 3-mass chain on a rigid base: machine, intermediate mass, receiver (arrays of eq. (1)).
+
+    ``base -k3- receiver (m3) -k2- intermediate (m2) -k1- machine (m1)``; the actuator acts
+    in parallel with stage 1 (between the machine and the intermediate mass, ``q = [-1, 1,
+    0]``, ``k, c`` of eq. (8) are stage 1's) and the accelerometer sits on the receiver
+    (``v = [0, 0, 1]``). With the defaults (SI) the natural frequencies are about 4.7, 28 and
+    49 Hz, all damped (viscous dashpots in parallel with every spring).
+
+    Returns
+    -------
+    dict
+        The keyword arguments of :class:`~avi_helpers.modal.MechanicalSystem` and of
+        :func:`avi_helpers.model_io.save_model`.
+    """
+    m, k, c = (np.asarray(a, dtype=float) for a in (m, k, c))
+    for name, a in (("m", m), ("k", k), ("c", c)):
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+            raise ValueError(f"{name} must be 3 positive finite values, got {a.tolist()}")
+
+    def chain(e):
+        return np.array([[e[0], -e[0], 0.0], [-e[0], e[0] + e[1], -e[1]],
+                         [0.0, -e[1], e[1] + e[2]]])
+
+    return {"M": np.diag(m), "C": chain(c), "K": chain(k), "q": np.array([-1.0, 1.0, 0.0]),
+            "v": np.array([0.0, 0.0, 1.0]), "k": float(k[0]), "c": float(c[0]),
+            "dof_labels": ["machine", "intermediate mass", "receiver"],
+            "name": "3-DOF chain"}
+
+
+def write_chain_example(path=None):
+    """Write the 3-DOF chain model file (default :data:`CHAIN_FILE`) and return its path."""
+    from .model_io import save_model
+
+    path = CHAIN_FILE if path is None else path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return save_model(path, **chain_3dof())
