@@ -1,0 +1,106 @@
+"""Independent reference computations for the numerical tests (not part of the package).
+
+Exact rational solves of eq. (1) in the frequency domain, batched direct second-order solves,
+and a dense-grid-plus-golden-section search for the peak of a frequency response.
+"""
+
+from fractions import Fraction
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+
+def exact_frf(system, w, output):
+    """``H(i w)`` of a MechanicalSystem from its float data in exact rational arithmetic."""
+    n = system.n
+    W = Fraction(float(w))
+    fr = np.vectorize(lambda x: Fraction(float(x)), otypes=[object])
+    M, C, K = fr(system.M), fr(system.C), fr(system.K)
+    Kd = K - W * W * M
+    Cw = W * C
+    A = [list(Kd[i]) + [-x for x in Cw[i]] + [Fraction(float(system.q[i]))] for i in range(n)]
+    A += [list(Cw[i]) + list(Kd[i]) + [Fraction(0)] for i in range(n)]
+    m = 2 * n
+    for i in range(m):
+        p = max(range(i, m), key=lambda r: abs(A[r][i]))
+        A[i], A[p] = A[p], A[i]
+        for r in range(i + 1, m):
+            f = A[r][i] / A[i][i]
+            if f:
+                A[r] = [a - f * c for a, c in zip(A[r], A[i])]
+    x = [Fraction(0)] * m
+    for i in reversed(range(m)):
+        x[i] = (A[i][m] - sum(A[i][j] * x[j] for j in range(i + 1, m))) / A[i][i]
+    xr, xi = x[:n], x[n:]
+    V = [Fraction(float(a)) for a in system.v]
+    Q = [Fraction(float(a)) for a in system.q]
+    if output == "force":
+        k, c = Fraction(float(system.k)), Fraction(float(system.c))
+        qr = sum(a * b for a, b in zip(Q, xr))
+        qi = sum(a * b for a, b in zip(Q, xi))
+        re, im = 1 - (k * qr - W * c * qi), -(k * qi + W * c * qr)
+    else:
+        fac = -W * W if output == "accel" else Fraction(1)
+        re = fac * sum(a * b for a, b in zip(V, xr))
+        im = fac * sum(a * b for a, b in zip(V, xi))
+    return complex(float(re), float(im))
+
+
+def direct_frf(system, w, output):
+    """``H(i w)`` by a direct solve of ``(K - w^2 M + i w C) x = q`` at each frequency."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    Z = system.K[None] - (w**2)[:, None, None] * system.M[None] \
+        + 1j * w[:, None, None] * system.C[None]
+    x = np.linalg.solve(Z, np.broadcast_to(system.q, (w.size, system.n))[..., None])[..., 0]
+    if output == "force":
+        return 1 - (system.k + 1j * w * system.c) * (x @ system.q)
+    if output == "accel":
+        return -(w**2) * (x @ system.v)
+    return x @ system.v
+
+
+def dynamic_condition(system, w):
+    """2-norm condition number of the dynamic stiffness ``K - w^2 M + i w C`` at each ``w``."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    Z = system.K[None] - (w**2)[:, None, None] * system.M[None] \
+        + 1j * w[:, None, None] * system.C[None]
+    return np.linalg.cond(Z)
+
+
+def grid_peak(fun, w_lo, w_hi, n_grid=20000, extra=()):
+    """Maximum of ``|fun(w)|``: a dense log grid (plus ``extra`` points), each grid local
+    maximum refined by bounded golden-section/Brent search. Returns ``(grid_max, peak)``."""
+    grid = np.unique(np.concatenate([np.geomspace(w_lo, w_hi, n_grid), [0.0],
+                                     np.asarray(extra, dtype=float)]))
+    vals = np.abs(fun(grid))
+    grid_max = float(vals.max())
+    best = grid_max
+    order = np.argsort(-vals)
+    for i in order[:200]:
+        if vals[i] < 0.5 * grid_max:
+            break
+        lo = grid[max(i - 1, 0)]
+        hi = grid[min(i + 1, grid.size - 1)]
+        if hi <= lo:
+            continue
+        for _ in range(3):          # Brent, then again on a bracket 1e-4 as wide
+            res = minimize_scalar(lambda x: -abs(fun(np.array([x]))[0]), bounds=(lo, hi),
+                                  method="bounded", options=dict(xatol=1e-14 * hi, maxiter=500))
+            best = max(best, -float(res.fun))
+            half = 1e-4 * (hi - lo)
+            lo, hi = max(res.x - half, 0.0), res.x + half
+    return grid_max, best
+
+
+def hamiltonian_has_crossing(sys, gamma, rtol=1e-6):
+    """True if the Hamiltonian matrix of ``sigma(G(i w)) = gamma`` has an eigenvalue on the
+    imaginary axis (to ``rtol``), i.e. ``||G||_inf >= gamma`` (SISO or MIMO, ``gamma`` above
+    ``sigma_max(D)``)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    R = gamma**2 * np.eye(B.shape[1]) - D.T @ D
+    S = gamma**2 * np.eye(C.shape[0]) - D @ D.T
+    Ah = A + B @ np.linalg.solve(R, D.T @ C)
+    H = np.block([[Ah, gamma * B @ np.linalg.solve(R, B.T)],
+                  [-gamma * C.T @ np.linalg.solve(S, C), -Ah.T]])
+    mu = np.linalg.eigvals(H)
+    return bool(np.any(np.abs(mu.real) <= rtol * np.maximum(np.abs(mu), 1e-300)))
