@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from .modal import MechanicalSystem, check_finite, mass_normalised_modes
 
 __all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source",
-           "working_realization", "ModalForm",
+           "working_realization", "block_eig", "ModalForm",
            "frequency_response", "is_stable", "zeros", "pole_zero_distance"]
 
 _OUTPUTS = ("force", "accel", "disp")
@@ -129,6 +129,11 @@ def modal_coordinates_ss(system, output="force"):
     S = np.where(omega > 0, omega, 1.0)
     Ch = Phi.T @ system.C @ Phi
     Ch = 0.5 * (Ch + Ch.T)
+    # entries at the round-off level of the product (e.g. the off-diagonal terms of a
+    # proportional damping) are zero: the modes then decouple exactly
+    pn = np.linalg.norm(Phi, axis=0)
+    cn = np.linalg.norm(system.C, 2) if n else 0.0
+    Ch[np.abs(Ch) <= 8 * n * np.finfo(float).eps * cn * np.outer(pn, pn)] = 0.0
     A = np.block([[np.zeros((n, n)), np.diag(S)], [-np.diag(om2 / S), -Ch]])
     pq, pv = Phi.T @ system.q, Phi.T @ system.v
     B = np.concatenate([np.zeros(n), pq])[:, None]
@@ -159,25 +164,162 @@ def _siso(sys, who):
 def frequency_response(sys, w):
     """Complex frequency response ``G(i w)`` of a SISO state-space system at ``w`` (rad/s).
 
-    A model from :func:`first_order_ss` is evaluated in its scaled modal coordinates
-    (:func:`modal_coordinates_ss`), any other one after balancing ``A`` (diagonal scaling);
-    ``A`` is diagonalised once and the modal terms summed; a solve per frequency is the
-    fallback when the eigenvectors are still ill-conditioned (a nearly defective ``A``).
+    A model from :func:`first_order_ss` is evaluated from its structure: mode by mode when
+    the damping is proportional (to round-off), else from the displacement responses
+    ``q^T x``, ``v^T x`` in scaled modal coordinates (:func:`modal_coordinates_ss`), so that
+    neither the acceleration's feed-through nor the force's unit term cancels a computed
+    quasi-static part. Any other model is balanced (diagonal scaling). ``A`` is diagonalised
+    (block by block, :func:`block_eig`) and the modal terms summed, each conjugate pair as
+    one real second-order term (no cancellation between the pair far above its frequency);
+    a solve per frequency is the fallback when the eigenvectors are ill-conditioned (a
+    nearly defective ``A``).
     """
     _siso(sys, "frequency_response")
     w = check_finite("w", np.asarray(w, dtype=float))
-    A, B, C, D = working_realization(sys)
+    src = second_order_source(sys)
+    if src is not None:
+        h = _decoupled_frf(*src, w)
+        if h is not None:
+            return h
+        system, output = src
+        if system.n <= _DIRECT_MAX:
+            return _modal_solve_frf(system, output, w)
+        disp = _ss_frf(*working_realization(first_order_ss(system, "disp")), w)
+        if output == "disp":
+            return disp
+        if output == "accel":
+            return -(w**2) * disp
+        sq = first_order_ss(MechanicalSystem(system.M, system.C, system.K, system.q,
+                                             system.q, system.k, system.c), "disp")
+        return 1.0 - (system.k + 1j * w * system.c) * _ss_frf(*working_realization(sq), w)
+    return _ss_frf(*working_realization(sys), w)
+
+
+_DIRECT_MAX = 60     # structures up to this many DOFs: one modal-coordinate solve per frequency
+
+
+def _modal_solve_frf(system, output, w):
+    """Eqs. (8)-(10) by a solve of ``(Omega^2 - w^2 I + i w Phi^T C Phi) eta = Phi^T q`` per
+    frequency (backward stable; batched in chunks)."""
+    omega, Phi = mass_normalised_modes(system.M, system.K)
+    work, _ = modal_coordinates_ss(system, "disp")
+    n = system.n
+    Ch = -np.asarray(work.A)[n:, n:]
+    pq, pv = Phi.T @ system.q, Phi.T @ system.v
+    wq = pq if output == "force" else pv
+    out = np.empty(w.shape, dtype=complex)
+    step = max(1, int(2e6 // max(n * n, 1)))
+    for i0 in range(0, w.size, step):
+        ww = w[i0:i0 + step]
+        Z = 1j * ww[:, None, None] * Ch[None]
+        Z[:, np.arange(n), np.arange(n)] += (omega**2)[None, :] - (ww**2)[:, None]
+        eta = np.linalg.solve(Z, np.broadcast_to(pq.astype(complex), (ww.size, n))[..., None])
+        out[i0:i0 + step] = eta[..., 0] @ wq
+    if output == "force":
+        return 1.0 - (system.k + 1j * w * system.c) * out
+    return -(w**2) * out if output == "accel" else out
+
+
+def _ss_frf(A, B, C, D, w):
+    """``D + C (i w I - A)^-1 B`` from one eigen-decomposition, in the form with the smaller
+    round-off bound at each frequency: the modal sum ``sum P_j(s)`` (each conjugate pair one
+    real second-order term), or, above the poles, ``CB / s + sum (P_j(s) - a_j / s)``, whose
+    ``1/s`` parts are summed exactly in ``CB`` (which the terms of the first form would
+    cancel, e.g. for a displacement output, where ``CB = 0``)."""
     s = 1j * w
     if A.shape[0] == 0:
         return np.full(w.shape, D[0, 0], dtype=complex)
-    lam, V = np.linalg.eig(A)
-    # the modal sum loses about cond(V) * eps relative: use it only when V is well conditioned
-    if np.linalg.cond(V) < 1e6:
-        cv = (C @ V).ravel()
-        vb = np.linalg.solve(V, B).ravel()
-        return (cv * vb) @ (1.0 / (s[None, :] - lam[:, None])) + D[0, 0]
-    eye = np.eye(A.shape[0])
-    return np.array([(C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s]) + D[0, 0]
+    lam, V = block_eig(A)
+    if not np.linalg.cond(V) < 1e6:
+        # the modal sum loses about cond(V) * eps relative: solve per frequency instead
+        eye = np.eye(A.shape[0])
+        return np.array([(C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s]) + D[0, 0]
+    r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
+    used = np.zeros(lam.size, dtype=bool)
+    pairs = []
+    for i in range(lam.size - 1):
+        if not used[i] and lam[i].imag > 0 and lam[i + 1] == np.conj(lam[i]):
+            used[i] = used[i + 1] = True
+            pairs.append(i)
+    p = np.array(pairs, dtype=int)
+    # pair: (a1 s + a0) / (s^2 + b1 s + b0); single pole: r / (s - l)
+    rr = 0.5 * (r[p] + np.conj(r[p + 1]))
+    lp = lam[p]
+    a1, a0 = 2 * rr.real, -2 * (rr * np.conj(lp)).real
+    b1, b0 = -2 * lp.real, lp.real**2 + lp.imag**2
+    den = (b0[:, None] - (w**2)[None, :]) + 1j * b1[:, None] * w[None, :]
+    single = ~used
+    rs, ls = r[single], lam[single]
+    dens = s[None, :] - ls[:, None]
+    t_pair = (a1[:, None] * s[None, :] + a0[:, None]) / den
+    t_single = rs[:, None] / dens
+    form1 = t_pair.sum(axis=0) + t_single.sum(axis=0)
+    bound1 = np.abs(t_pair).sum(axis=0) + np.abs(t_single).sum(axis=0)
+    out = D[0, 0] + form1
+    nz = w != 0
+    if np.any(nz):
+        sn = s[nz]
+        # P - a1/s = ((a0 - a1 b1) s - a1 b0) / (s (s^2 + b1 s + b0)); r/(s-l) - r/s = r l/(s (s-l))
+        u_pair = ((a0 - a1 * b1)[:, None] * sn[None, :] - (a1 * b0)[:, None]) \
+            / (sn[None, :] * den[:, nz])
+        u_single = (rs * ls)[:, None] / (sn[None, :] * dens[:, nz])
+        cb = float((C @ B)[0, 0])
+        form2 = cb / sn + u_pair.sum(axis=0) + u_single.sum(axis=0)
+        bound2 = abs(cb) / np.abs(sn) + np.abs(u_pair).sum(axis=0) + np.abs(u_single).sum(axis=0)
+        better = bound2 < bound1[nz]
+        idx = np.flatnonzero(nz)[better]
+        out[idx] = D[0, 0] + form2[better]
+    return out
+
+
+def _decoupled_frf(system, output, w):
+    """Eqs. (3), (8)-(10) summed mode by mode when the damping is diagonal in the undamped
+    modes (proportional, to round-off): each term ``/(omega_r^2 - w^2 + i w c_r)`` is formed
+    directly, so no pair of conjugate pole terms cancels and no feed-through cancels the
+    quasi-static part of the acceleration. None if the modes are coupled by the damping."""
+    work, _ = modal_coordinates_ss(system, output)
+    n = system.n
+    Ch = -np.asarray(work.A)[n:, n:]
+    if np.any(Ch - np.diag(np.diag(Ch))):
+        return None
+    omega, Phi = mass_normalised_modes(system.M, system.K)
+    pq, pv = Phi.T @ system.q, Phi.T @ system.v
+    den = (omega**2)[:, None] - (w**2)[None, :] + 1j * w[None, :] * np.diag(Ch)[:, None]
+    if output == "force":
+        return 1.0 - (system.k + 1j * w * system.c) * ((pq * pq) @ (1.0 / den))
+    h = (pv * pq) @ (1.0 / den)
+    return -(w**2) * h if output == "accel" else h
+
+
+def block_eig(A):
+    """Eigenvalues and right eigenvectors of ``A``, block by block.
+
+    The states are split into the connected components of the graph of ``A``'s non-zero
+    entries (decoupled subsystems: the modes of a proportionally damped structure in modal
+    coordinates, the two parts of a difference system, ...) and each block is decomposed on
+    its own, so that each eigenvalue carries an error relative to its own block's norm,
+    not to the largest one.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=complex), np.zeros((0, 0), dtype=complex)
+    ncomp, label = connected_components(A != 0, directed=False)
+    if ncomp == 1:
+        return np.linalg.eig(A)
+    lam = np.zeros(n, dtype=complex)
+    V = np.zeros((n, n), dtype=complex)
+    pos = 0
+    for c in range(ncomp):
+        idx = np.flatnonzero(label == c)
+        lc, Vc = np.linalg.eig(A[np.ix_(idx, idx)])
+        cols = np.arange(pos, pos + idx.size)
+        lam[cols] = lc
+        V[np.ix_(idx, cols)] = Vc
+        pos += idx.size
+    return lam, V
 
 
 def working_realization(sys, with_transform=False):
@@ -239,7 +381,7 @@ class ModalForm:
         (A, B, C, D), T0 = working_realization(sys, with_transform=True)
         if A.shape[0] == 0:
             raise ValueError("the system has no states: there are no modes")
-        lam, V = np.linalg.eig(A)
+        lam, V = block_eig(A)
         cond = np.linalg.cond(V)
         if not np.isfinite(cond) or cond > cond_max:
             raise ValueError(f"A is (nearly) defective: eigenvector condition number {cond:.3g} "

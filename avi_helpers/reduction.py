@@ -12,7 +12,8 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .realization import ModalForm, is_stable, working_realization
+from .realization import (ModalForm, block_eig, frequency_response, is_stable,
+                          second_order_source, working_realization)
 
 __all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
            "balanced_truncation", "BalancedTruncation", "modal_truncation", "ModalTruncation",
@@ -81,8 +82,11 @@ class _FrequencyEvaluator:
     def __init__(self, sys):
         A, B, C, D = working_realization(sys)
         self.A, self.B, self.C, self.D = A, B, C, D
+        # a model of a structure is evaluated by its own (exact, mode-by-mode) FRF
+        self.structured = second_order_source(sys) is not None
+        self.sys = sys
         self.n = A.shape[0]
-        lam, V = np.linalg.eig(A)
+        lam, V = block_eig(A)
         self.lam = lam
         self.modal = bool(np.isfinite(np.linalg.cond(V)) and np.linalg.cond(V) < 1e8)
         if self.modal:
@@ -95,6 +99,8 @@ class _FrequencyEvaluator:
     def response(self, w):
         """``G(i w)`` for a 1-D array ``w``, shape ``(len(w), p, m)``."""
         w = np.atleast_1d(np.asarray(w, dtype=float))
+        if self.structured:
+            return frequency_response(self.sys, w)[:, None, None]
         if self.modal:
             r = 1.0 / (1j * w[:, None] - self.lam[None, :])              # (nw, n)
             return np.einsum("pk,wk,km->wpm", self.CV, r, self.VB) + self.D[None]

@@ -75,10 +75,12 @@ def grid_peak(fun, w_lo, w_hi, n_grid=20000, extra=()):
     vals = np.abs(fun(grid))
     grid_max = float(vals.max())
     best = grid_max
-    order = np.argsort(-vals)
-    for i in order[:200]:
-        if vals[i] < 0.5 * grid_max:
-            break
+    left = np.concatenate([[-np.inf], vals[:-1]])
+    right = np.concatenate([vals[1:], [-np.inf]])
+    local = np.flatnonzero((vals >= left) & (vals >= right) & (vals >= 0.5 * grid_max))
+    cand = np.unique(np.concatenate([local[np.argsort(-vals[local])][:40],
+                                     np.argsort(-vals)[:10]]))
+    for i in cand:
         lo = grid[max(i - 1, 0)]
         hi = grid[min(i + 1, grid.size - 1)]
         if hi <= lo:

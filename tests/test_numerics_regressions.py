@@ -102,8 +102,9 @@ def test_hinf_norm_six_dof_chain_light_damping(output):
 
 
 def test_hinf_norm_of_error_system_stiff_chain():
-    s = chain([1.0, 1.0, 1.0], [1.0, 1e6, 1e6], [1e-3, 1.0, 1.0], [1.0, 0, 0], [0, 0, 1.0],
-              1.0, 1e-3)
+    # stiff (1e4) and soft (1) springs; damping such that the data fix the response to 1e-9
+    s = chain([1.0, 1.0, 1.0], [1.0, 1e4, 1e4], [1e-2, 0.1, 0.1], [1.0, 0, 0], [0, 0, 1.0],
+              1.0, 1e-2)
     g = first_order_ss(s, "disp")
     bt = red.balanced_truncation(g, order=2)
     gr = bt.sys

@@ -1,0 +1,219 @@
+"""Property-based tests of the numerical core (hypothesis) on random lightly damped structures.
+
+Each property is checked against a computation of the test's own (tests/reference.py): direct
+solves of ``(K - w^2 M + i w C) x = q``, dense grids refined by Brent's method, a Hamiltonian
+eigenvalue test. The systems (2-5 DOFs, 0.1-5 % modal damping, some non-proportional damping)
+come in classes: moderate spreads of frequency; stiff-plus-soft with natural frequencies from
+1e-2 to 1e4 rad/s, as decoupled groups and fully coupled; a repeated and a nearly repeated
+(1e-6) frequency; a nearly uncontrollable mode (modal input 1e-6 of the others); a mode
+orthogonal to the actuator. Tolerances are tied to the conditioning of the dynamic stiffness
+at each frequency (a backward-stable computation is wrong by about eps * cond, no better).
+
+Derandomised, bounded example counts: the suite is deterministic and takes about 20-40 s.
+"""
+
+import control
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
+
+from avi_helpers import reduction as red
+from avi_helpers.modal import MechanicalSystem
+from avi_helpers.realization import (ModalForm, first_order_ss, frequency_response,
+                                     modal_coordinates_ss)
+
+from reference import direct_frf, dynamic_condition, grid_peak, hamiltonian_has_crossing
+
+EPS = np.finfo(float).eps
+KINDS = ("moderate", "stiff_soft_groups", "stiff_soft_coupled", "repeated", "nearly_repeated",
+         "nearly_uncontrollable", "orthogonal")
+SUITE = settings(max_examples=40, deadline=None, derandomize=True, database=None,
+                 suppress_health_check=[HealthCheck.too_slow])
+
+
+def build(kind, n, seed):
+    """A random lightly damped MechanicalSystem of the class ``kind`` (see module docstring)."""
+    rng = np.random.default_rng(seed)
+    m = np.exp(rng.uniform(-1.0, 1.0, n))
+    if kind.startswith("stiff_soft"):
+        om = np.sort(np.concatenate([[1e-2, 1e4], 10 ** rng.uniform(-2, 4, n - 2)]))
+    else:
+        om = np.sort(10 ** rng.uniform(0.0, 3.0, n))
+    if kind == "repeated":
+        om[1] = om[0]
+    if kind == "nearly_repeated":
+        om[1] = om[0] * (1 + 1e-6)
+    zeta = 10 ** rng.uniform(-3.0, np.log10(0.05), n)
+    if kind == "stiff_soft_groups":
+        # soft and stiff modes on separate DOFs, each group mixed within itself
+        soft = om < 1.0
+        Q = np.zeros((n, n))
+        for grp in (np.flatnonzero(soft), np.flatnonzero(~soft)):
+            if grp.size:
+                Q[np.ix_(grp, grp)] = np.linalg.qr(rng.standard_normal((grp.size, grp.size)))[0]
+    else:
+        Q = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    sm = np.sqrt(m)
+    Mh = sm[:, None] * Q                       # M Phi, Phi = M^-1/2 Q mass-normalised
+    K = Mh @ np.diag(om**2) @ Mh.T
+    C = Mh @ np.diag(2 * zeta * om) @ Mh.T
+    if kind in ("moderate", "orthogonal"):     # a non-proportional part, 20 % of the smallest
+        R = rng.standard_normal((n, n))
+        C = C + 0.2 * (2 * zeta * om).min() * (R @ R.T) / np.linalg.norm(R @ R.T, 2) \
+            * (sm[:, None] * sm[None, :])
+    a = rng.uniform(0.5, 1.5, n) * rng.choice([-1.0, 1.0], n)
+    if kind == "nearly_uncontrollable":
+        a[rng.integers(n)] *= 1e-6
+    if kind == "orthogonal":
+        a[rng.integers(n)] = 0.0
+    q = Mh @ a                                 # Phi^T q = a
+    v = rng.standard_normal(n)
+    k = float(np.exp(rng.uniform(-1, 1)) * np.median(om**2) * m.mean())
+    c = float(2 * 0.02 * np.sqrt(k * m.mean()))
+    sym = lambda X: 0.5 * (X + X.T)   # noqa: E731
+    return MechanicalSystem(np.diag(m), sym(C), sym(K), q, v, k, c)
+
+
+systems = st.tuples(st.sampled_from(KINDS), st.integers(2, 5), st.integers(0, 2**31 - 1))
+
+
+def _poles(s):
+    return np.abs(np.linalg.eigvals(np.asarray(modal_coordinates_ss(s)[0].A)).imag)
+
+
+def _span(s):
+    om = _poles(s)
+    om = om[om > 0]
+    return om.min() / 1e3, om.max() * 1e3
+
+
+def _floor(s, w):
+    """Relative accuracy a backward-stable solve can give at ``w``: 100 eps cond(Z(w))."""
+    return 100 * EPS * dynamic_condition(s, w)
+
+
+def _parts(s, w, output):
+    """Size of the terms that cancel in each output (so that the error bound is absolute)."""
+    w = np.atleast_1d(w)
+    Z = s.K[None] - (w**2)[:, None, None] * s.M[None] + 1j * w[:, None, None] * s.C[None]
+    x = np.linalg.norm(np.linalg.solve(Z, np.broadcast_to(s.q, (w.size, s.n))[..., None]),
+                       axis=(1, 2))
+    if output == "force":
+        return 1 + np.abs(s.k + 1j * w * s.c) * np.linalg.norm(s.q) * x
+    if output == "accel":
+        return w**2 * np.linalg.norm(s.v) * x
+    return np.linalg.norm(s.v) * x
+
+
+@SUITE
+@given(systems)
+@pytest.mark.parametrize("output", ["force", "accel", "disp"])
+def test_frf_equals_direct_second_order_solve(output, spec):
+    s = build(*spec)
+    lo, hi = _span(s)
+    w = np.unique(np.concatenate([np.geomspace(lo, hi, 60), _poles(s)]))
+    got = frequency_response(first_order_ss(s, output), w)
+    ref = direct_frf(s, w, output)
+    bound = _floor(s, w) * _parts(s, w, output) + 1e-13 * np.abs(ref)
+    assert np.all(np.abs(got - ref) <= bound), np.max(np.abs(got - ref) / bound)
+
+
+def _state_frf(sys, w):
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    eye = np.eye(A.shape[0])
+    return np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0] for x in w]) + D[0, 0]
+
+
+@SUITE
+@given(systems)
+@pytest.mark.parametrize("output", ["force", "accel", "disp"])
+def test_hinf_norm_is_the_peak_and_certified(output, spec):
+    s = build(*spec)
+    g = first_order_ss(s, output)
+    val, wpk = red.hinf_norm(g, return_freq=True)
+    lo, hi = _span(s)
+    grid_max, peak = grid_peak(lambda w: direct_frf(s, w, output), lo, hi, n_grid=6000,
+                               extra=_poles(s))
+    D = abs(float(np.asarray(g.D)[0, 0]))
+    peak = max(peak, D)
+    w_ref = wpk if np.isfinite(wpk) else hi
+    floor = float(_floor(s, [w_ref])[0])
+    # never below a dense-grid maximum (to the solves' accuracy) ...
+    assert val >= grid_max * (1 - floor - 1e-12)
+    # ... within 1e-9 of the refined true peak where the data determine it that well
+    assert abs(val - peak) <= (1e-9 + floor) * peak, (val, peak, floor)
+    # ... and certified: no crossing of the level val (1 + 1e-6), one of val (1 - 1e-6)
+    work = modal_coordinates_ss(s, output)[0]
+    if val > D * (1 + 1e-5):
+        assert not hamiltonian_has_crossing(work, val * (1 + 1e-6), rtol=1e-10)
+        if floor < 1e-9:     # the test itself can see the crossing just below the peak
+            assert hamiltonian_has_crossing(work, val * (1 - 1e-6), rtol=1e-6)
+
+
+@SUITE
+@given(systems, st.sampled_from(["force", "accel", "disp"]))
+def test_hsv_bounds_of_the_hankel_norm(spec, output):
+    # hsv_0 (the Hankel norm) <= ||G - D||_inf <= 2 sum(hsv)
+    s = build(*spec)
+    g = first_order_ss(s, output)
+    hsv = red.hankel_singular_values(g)
+    D = float(np.asarray(g.D)[0, 0])
+    lo, hi = _span(s)
+    _, peak = grid_peak(lambda w: direct_frf(s, w, output) - D, lo, hi, n_grid=6000,
+                        extra=_poles(s))
+    assert np.all(np.diff(hsv) <= 1e-12 * hsv[0]) and hsv[-1] >= 0
+    assert hsv[0] <= peak * (1 + 1e-6)
+    assert peak <= 2 * hsv.sum() * (1 + 1e-6)
+
+
+@SUITE
+@given(systems, st.integers(1, 9))
+def test_balanced_truncation_error_between_sigma_and_bound(spec, order):
+    s = build(*spec)
+    g = first_order_ss(s, "force")
+    hsv = red.hankel_singular_values(g)
+    r = min(order, g.nstates - 1)
+    # a split of (nearly) equal HSVs is not a valid truncation; an error below 1e-8 of the
+    # largest HSV is below what double precision resolves beside the kept part
+    assume(hsv[r - 1] > hsv[r] * (1 + 1e-6) and hsv[r] > 1e-8 * hsv[0])
+    # where two backward-stable solves of the data may differ by more than 1e-6 at a
+    # resonance (a soft mode fully coupled to a 1e6 times stiffer one), the true error is
+    # not known to the test: such systems are covered by the FRF and norm properties only
+    assume(_pole_floor(s) < 1e-6)
+    bt = red.balanced_truncation(g, order=r)
+    lo, hi = _span(s)
+    _, err = grid_peak(lambda w: direct_frf(s, w, "force") - frequency_response(bt.sys, w),
+                       lo, hi, n_grid=2000, extra=_poles(s))
+    rel = 1e-6 + _pole_floor(s)
+    slack = 1e-9 * bt.hsv[0]           # HSVs carry an absolute error of order 1e-9 hsv_0
+    assert bt.error == pytest.approx(err, rel=rel, abs=slack)
+    assert bt.hsv[r] * (1 - rel) - slack <= err <= bt.bound * (1 + rel) + slack
+    assert bt.bound == pytest.approx(2 * bt.hsv[r:].sum(), rel=1e-12)
+
+
+def _pole_floor(s):
+    """The data's relative accuracy near the resonances: 100 eps cond(Z(omega_r))."""
+    return float(np.max(_floor(s, _poles(s))))
+
+
+@SUITE
+@given(systems, st.integers(0, 2**16))
+def test_modal_truncation_error_is_eq31(spec, pick):
+    # eq. (31): ||G - G_r||_inf = ||H_Sigma2||_inf, the norm of the removed modes' sum
+    s = build(*spec)
+    g = first_order_ss(s, "force")
+    mf = ModalForm(g)
+    rng = np.random.default_rng(pick)
+    keep = np.flatnonzero(rng.random(mf.n_modes) < 0.5)
+    assume(0 < keep.size < mf.n_modes)
+    assume(_pole_floor(s) < 1e-6)          # as in the balanced truncation property
+    mt = red.modal_truncation(mf, keep)
+    lo, hi = _span(s)
+    _, err = grid_peak(lambda w: direct_frf(s, w, "force") - _state_frf(mt.sys, w), lo, hi,
+                       n_grid=2000, extra=_poles(s))
+    _, gmax = grid_peak(lambda w: direct_frf(s, w, "force"), lo, hi, n_grid=2000,
+                        extra=_poles(s))
+    # absolute floor: the solves' accuracy on the whole response (a removed nearly
+    # uncontrollable mode contributes less than that)
+    assert mt.error == pytest.approx(err, rel=1e-6 + _pole_floor(s), abs=_pole_floor(s) * gmax)
+    assert mt.error <= mt.bound * (1 + 1e-9)
