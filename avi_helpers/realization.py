@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from .modal import MechanicalSystem, check_finite, mass_normalised_modes
 
 __all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source",
-           "working_realization", "block_eig", "ModalForm",
+           "working_realization", "block_eig", "frequency_response_function", "ModalForm",
            "frequency_response", "is_stable", "zeros", "pole_zero_distance"]
 
 _OUTPUTS = ("force", "accel", "disp")
@@ -161,79 +161,96 @@ def _siso(sys, who):
         raise ValueError(f"{who} handles SISO systems only, got {sys.noutputs}x{sys.ninputs}")
 
 
-def frequency_response(sys, w):
+def frequency_response(sys, w, method="auto"):
     """Complex frequency response ``G(i w)`` of a SISO state-space system at ``w`` (rad/s).
 
     A model from :func:`first_order_ss` is evaluated from its structure: mode by mode when
-    the damping is proportional (to round-off), else from the displacement responses
-    ``q^T x``, ``v^T x`` in scaled modal coordinates (:func:`modal_coordinates_ss`), so that
-    neither the acceleration's feed-through nor the force's unit term cancels a computed
-    quasi-static part. Any other model is balanced (diagonal scaling). ``A`` is diagonalised
-    (block by block, :func:`block_eig`) and the modal terms summed, each conjugate pair as
-    one real second-order term (no cancellation between the pair far above its frequency);
-    a solve per frequency is the fallback when the eigenvectors are ill-conditioned (a
-    nearly defective ``A``).
+    the damping is proportional (to round-off); else, up to 24 DOFs (or with
+    ``method="solve"``), by a solve of ``(K - w^2 M + i w C) x = q`` per frequency (backward
+    stable: accurate to about eps times its condition number); else from the displacement
+    responses ``q^T x``, ``v^T x`` in scaled modal coordinates (:func:`modal_coordinates_ss`),
+    so that neither the acceleration's feed-through nor the force's unit term cancels a
+    computed quasi-static part. Any other model is balanced (diagonal scaling). ``A`` is
+    diagonalised (block by block, :func:`block_eig`) and the modal terms summed, each
+    conjugate pair as one real second-order term, in whichever of two equivalent forms has
+    the smaller round-off bound at each frequency; a solve per frequency is the fallback
+    when the eigenvectors are ill-conditioned (a nearly defective ``A``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+    w : array_like
+        Frequencies (rad/s).
+    method : {"auto", "solve", "modal"}
+        For a model from :func:`first_order_ss` with non-proportional damping: a solve per
+        frequency (``"solve"``), the modal sum (``"modal"``), or the first up to 24 DOFs and
+        the second above (``"auto"``). Other models always use the modal sum.
     """
-    _siso(sys, "frequency_response")
     w = check_finite("w", np.asarray(w, dtype=float))
+    return frequency_response_function(sys, method)(w)
+
+
+def frequency_response_function(sys, method="auto"):
+    """The evaluation of :func:`frequency_response` as a function of ``w`` alone, with the
+    decompositions done once (for many calls, e.g. a peak search)."""
+    _siso(sys, "frequency_response")
+    if method not in ("auto", "solve", "modal"):
+        raise ValueError(f"method must be 'auto', 'solve' or 'modal', got {method!r}")
     src = second_order_source(sys)
-    if src is not None:
-        h = _decoupled_frf(*src, w)
-        if h is not None:
-            return h
-        system, output = src
-        if system.n <= _DIRECT_MAX:
-            return _modal_solve_frf(system, output, w)
-        disp = _ss_frf(*working_realization(first_order_ss(system, "disp")), w)
-        if output == "disp":
-            return disp
-        if output == "accel":
-            return -(w**2) * disp
-        sq = first_order_ss(MechanicalSystem(system.M, system.C, system.K, system.q,
-                                             system.q, system.k, system.c), "disp")
-        return 1.0 - (system.k + 1j * w * system.c) * _ss_frf(*working_realization(sq), w)
-    return _ss_frf(*working_realization(sys), w)
+    if src is None:
+        return _ss_frf_function(*working_realization(sys))
+    system, output = src
+    f = _decoupled_frf_function(system, output)
+    if f is not None:
+        return f
+    if method == "solve" or (method == "auto" and system.n <= _DIRECT_MAX):
+        return lambda w: _direct_frf(system, output, np.asarray(w, dtype=float))
+    disp = _ss_frf_function(*working_realization(first_order_ss(system, "disp")))
+    if output == "disp":
+        return disp
+    if output == "accel":
+        return lambda w: -(np.asarray(w, dtype=float) ** 2) * disp(w)
+    sq = _ss_frf_function(*working_realization(first_order_ss(
+        MechanicalSystem(system.M, system.C, system.K, system.q, system.q, system.k, system.c),
+        "disp")))
+    return lambda w: 1.0 - (system.k + 1j * np.asarray(w, dtype=float) * system.c) * sq(w)
 
 
-_DIRECT_MAX = 60     # structures up to this many DOFs: one modal-coordinate solve per frequency
+_DIRECT_MAX = 24     # structures up to this many DOFs: one solve of eq. (1) per frequency
 
 
-def _modal_solve_frf(system, output, w):
-    """Eqs. (8)-(10) by a solve of ``(Omega^2 - w^2 I + i w Phi^T C Phi) eta = Phi^T q`` per
-    frequency (backward stable; batched in chunks)."""
-    omega, Phi = mass_normalised_modes(system.M, system.K)
-    work, _ = modal_coordinates_ss(system, "disp")
+def _direct_frf(system, output, w):
+    """Eqs. (8)-(10) by a solve of ``(K - w^2 M + i w C) x = q`` per frequency (batched)."""
     n = system.n
-    Ch = -np.asarray(work.A)[n:, n:]
-    pq, pv = Phi.T @ system.q, Phi.T @ system.v
-    wq = pq if output == "force" else pv
+    wq = system.q if output == "force" else system.v
     out = np.empty(w.shape, dtype=complex)
     step = max(1, int(2e6 // max(n * n, 1)))
     for i0 in range(0, w.size, step):
         ww = w[i0:i0 + step]
-        Z = 1j * ww[:, None, None] * Ch[None]
-        Z[:, np.arange(n), np.arange(n)] += (omega**2)[None, :] - (ww**2)[:, None]
-        eta = np.linalg.solve(Z, np.broadcast_to(pq.astype(complex), (ww.size, n))[..., None])
-        out[i0:i0 + step] = eta[..., 0] @ wq
+        Z = system.K[None] - (ww**2)[:, None, None] * system.M[None] \
+            + 1j * ww[:, None, None] * system.C[None]
+        x = np.linalg.solve(Z, np.broadcast_to(system.q.astype(complex), (ww.size, n))[..., None])
+        out[i0:i0 + step] = x[..., 0] @ wq
     if output == "force":
         return 1.0 - (system.k + 1j * w * system.c) * out
     return -(w**2) * out if output == "accel" else out
 
 
-def _ss_frf(A, B, C, D, w):
-    """``D + C (i w I - A)^-1 B`` from one eigen-decomposition, in the form with the smaller
-    round-off bound at each frequency: the modal sum ``sum P_j(s)`` (each conjugate pair one
-    real second-order term), or, above the poles, ``CB / s + sum (P_j(s) - a_j / s)``, whose
-    ``1/s`` parts are summed exactly in ``CB`` (which the terms of the first form would
+def _ss_frf_function(A, B, C, D):
+    """``w -> D + C (i w I - A)^-1 B`` from one eigen-decomposition, in the form with the
+    smaller round-off bound at each frequency: the modal sum ``sum P_j(s)`` (each conjugate
+    pair one real second-order term), or, above the poles, ``CB / s + sum (P_j(s) - a_j / s)``,
+    whose ``1/s`` parts are summed exactly in ``CB`` (which the terms of the first form would
     cancel, e.g. for a displacement output, where ``CB = 0``)."""
-    s = 1j * w
+    d0 = D[0, 0]
     if A.shape[0] == 0:
-        return np.full(w.shape, D[0, 0], dtype=complex)
+        return lambda w: np.full(np.shape(w), d0, dtype=complex)
     lam, V = block_eig(A)
     if not np.linalg.cond(V) < 1e6:
         # the modal sum loses about cond(V) * eps relative: solve per frequency instead
         eye = np.eye(A.shape[0])
-        return np.array([(C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s]) + D[0, 0]
+        return lambda w: np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0]
+                                   for x in np.atleast_1d(w)]) + d0
     r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
     used = np.zeros(lam.size, dtype=bool)
     pairs = []
@@ -247,36 +264,41 @@ def _ss_frf(A, B, C, D, w):
     lp = lam[p]
     a1, a0 = 2 * rr.real, -2 * (rr * np.conj(lp)).real
     b1, b0 = -2 * lp.real, lp.real**2 + lp.imag**2
-    den = (b0[:, None] - (w**2)[None, :]) + 1j * b1[:, None] * w[None, :]
-    single = ~used
-    rs, ls = r[single], lam[single]
-    dens = s[None, :] - ls[:, None]
-    t_pair = (a1[:, None] * s[None, :] + a0[:, None]) / den
-    t_single = rs[:, None] / dens
-    form1 = t_pair.sum(axis=0) + t_single.sum(axis=0)
-    bound1 = np.abs(t_pair).sum(axis=0) + np.abs(t_single).sum(axis=0)
-    out = D[0, 0] + form1
-    nz = w != 0
-    if np.any(nz):
-        sn = s[nz]
-        # P - a1/s = ((a0 - a1 b1) s - a1 b0) / (s (s^2 + b1 s + b0)); r/(s-l) - r/s = r l/(s (s-l))
-        u_pair = ((a0 - a1 * b1)[:, None] * sn[None, :] - (a1 * b0)[:, None]) \
-            / (sn[None, :] * den[:, nz])
-        u_single = (rs * ls)[:, None] / (sn[None, :] * dens[:, nz])
-        cb = float((C @ B)[0, 0])
-        form2 = cb / sn + u_pair.sum(axis=0) + u_single.sum(axis=0)
-        bound2 = abs(cb) / np.abs(sn) + np.abs(u_pair).sum(axis=0) + np.abs(u_single).sum(axis=0)
-        better = bound2 < bound1[nz]
-        idx = np.flatnonzero(nz)[better]
-        out[idx] = D[0, 0] + form2[better]
-    return out
+    rs, ls = r[~used], lam[~used]
+    cb = float((C @ B)[0, 0])
+
+    def frf(w):
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        s = 1j * w
+        den = (b0[:, None] - (w**2)[None, :]) + 1j * b1[:, None] * w[None, :]
+        dens = s[None, :] - ls[:, None]
+        t_pair = (a1[:, None] * s[None, :] + a0[:, None]) / den
+        t_single = rs[:, None] / dens
+        out = d0 + t_pair.sum(axis=0) + t_single.sum(axis=0)
+        bound1 = np.abs(t_pair).sum(axis=0) + np.abs(t_single).sum(axis=0)
+        nz = w != 0
+        if np.any(nz):
+            sn = s[nz]
+            # P - a1/s = ((a0 - a1 b1) s - a1 b0) / (s (s^2 + b1 s + b0));
+            # r/(s-l) - r/s = r l / (s (s-l))
+            u_pair = ((a0 - a1 * b1)[:, None] * sn[None, :] - (a1 * b0)[:, None]) \
+                / (sn[None, :] * den[:, nz])
+            u_single = (rs * ls)[:, None] / (sn[None, :] * dens[:, nz])
+            form2 = cb / sn + u_pair.sum(axis=0) + u_single.sum(axis=0)
+            bound2 = abs(cb) / np.abs(sn) + np.abs(u_pair).sum(axis=0) \
+                + np.abs(u_single).sum(axis=0)
+            better = bound2 < bound1[nz]
+            out[np.flatnonzero(nz)[better]] = d0 + form2[better]
+        return out
+
+    return frf
 
 
-def _decoupled_frf(system, output, w):
-    """Eqs. (3), (8)-(10) summed mode by mode when the damping is diagonal in the undamped
-    modes (proportional, to round-off): each term ``/(omega_r^2 - w^2 + i w c_r)`` is formed
-    directly, so no pair of conjugate pole terms cancels and no feed-through cancels the
-    quasi-static part of the acceleration. None if the modes are coupled by the damping."""
+def _decoupled_frf_function(system, output):
+    """``w ->`` eqs. (3), (8)-(10) summed mode by mode when the damping is diagonal in the
+    undamped modes (proportional, to round-off): each term ``/(omega_r^2 - w^2 + i w c_r)``
+    is formed directly, so no pair of conjugate pole terms cancels and no feed-through
+    cancels the quasi-static part of the acceleration. None if the damping couples modes."""
     work, _ = modal_coordinates_ss(system, output)
     n = system.n
     Ch = -np.asarray(work.A)[n:, n:]
@@ -284,11 +306,17 @@ def _decoupled_frf(system, output, w):
         return None
     omega, Phi = mass_normalised_modes(system.M, system.K)
     pq, pv = Phi.T @ system.q, Phi.T @ system.v
-    den = (omega**2)[:, None] - (w**2)[None, :] + 1j * w[None, :] * np.diag(Ch)[:, None]
-    if output == "force":
-        return 1.0 - (system.k + 1j * w * system.c) * ((pq * pq) @ (1.0 / den))
-    h = (pv * pq) @ (1.0 / den)
-    return -(w**2) * h if output == "accel" else h
+    cd = np.diag(Ch)
+
+    def frf(w):
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        den = (omega**2)[:, None] - (w**2)[None, :] + 1j * w[None, :] * cd[:, None]
+        if output == "force":
+            return 1.0 - (system.k + 1j * w * system.c) * ((pq * pq) @ (1.0 / den))
+        h = (pv * pq) @ (1.0 / den)
+        return -(w**2) * h if output == "accel" else h
+
+    return frf
 
 
 def block_eig(A):

@@ -12,7 +12,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .realization import (ModalForm, block_eig, frequency_response, is_stable,
+from .realization import (ModalForm, block_eig, frequency_response_function, is_stable,
                           second_order_source, working_realization)
 
 __all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
@@ -84,7 +84,7 @@ class _FrequencyEvaluator:
         self.A, self.B, self.C, self.D = A, B, C, D
         # a model of a structure is evaluated by its own (exact, mode-by-mode) FRF
         self.structured = second_order_source(sys) is not None
-        self.sys = sys
+        self.frf = frequency_response_function(sys) if self.structured else None
         self.n = A.shape[0]
         lam, V = block_eig(A)
         self.lam = lam
@@ -100,7 +100,7 @@ class _FrequencyEvaluator:
         """``G(i w)`` for a 1-D array ``w``, shape ``(len(w), p, m)``."""
         w = np.atleast_1d(np.asarray(w, dtype=float))
         if self.structured:
-            return frequency_response(self.sys, w)[:, None, None]
+            return self.frf(w)[:, None, None]
         if self.modal:
             r = 1.0 / (1j * w[:, None] - self.lam[None, :])              # (nw, n)
             return np.einsum("pk,wk,km->wpm", self.CV, r, self.VB) + self.D[None]

@@ -109,13 +109,23 @@ def _parts(s, w, output):
 @given(systems)
 @pytest.mark.parametrize("output", ["force", "accel", "disp"])
 def test_frf_equals_direct_second_order_solve(output, spec):
+    # the modal-sum path (used above 24 DOFs, and for proportional damping the mode-by-mode
+    # sum) against direct solves of eq. (1)
     s = build(*spec)
     lo, hi = _span(s)
     w = np.unique(np.concatenate([np.geomspace(lo, hi, 60), _poles(s)]))
-    got = frequency_response(first_order_ss(s, output), w)
+    got = frequency_response(first_order_ss(s, output), w, method="modal")
     ref = direct_frf(s, w, output)
-    bound = _floor(s, w) * _parts(s, w, output) + 1e-13 * np.abs(ref)
+    # the data's floor (1e3 eps cond(Z)), plus that of the modal data: eigenvalues of (K, M)
+    # carry an absolute error of eps lambda_max, i.e. a relative one of eps (w_max / w_r)^2
+    om = _poles(s)
+    modal = 100 * EPS * (om.max() / om.min()) ** 2 if kind_is_coupled(spec) else 0.0
+    bound = (10 * _floor(s, w) + modal) * _parts(s, w, output) + 1e-12 * np.abs(ref)
     assert np.all(np.abs(got - ref) <= bound), np.max(np.abs(got - ref) / bound)
+
+
+def kind_is_coupled(spec):
+    return spec[0] == "stiff_soft_coupled"
 
 
 def _state_frf(sys, w):
