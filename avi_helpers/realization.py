@@ -30,7 +30,7 @@ import scipy.linalg as sla
 
 from .modal import MechanicalSystem, check_finite, mass_normalised_modes
 
-__all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source",
+__all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source", "scale_states",
            "working_realization", "block_eig", "frequency_response_function", "ModalForm",
            "frequency_response", "is_stable", "zeros", "pole_zero_distance"]
 
@@ -85,11 +85,32 @@ class _SecondOrder:
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
+    scale: np.ndarray = None     # [x; x'] = scale * (these states); None: the states [x, x']
+
+
+def scale_states(sys, d):
+    """The realisation with states ``x / d`` (``d`` a vector of powers of 2 makes it exact in
+    floating point): ``A -> D^-1 A D``, ``B -> D^-1 B``, ``C -> C D``, same transfer function.
+    A model from :func:`first_order_ss` keeps its structure (see :func:`second_order_source`).
+    """
+    d = np.asarray(d, dtype=float).ravel()
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if d.shape != (A.shape[0],) or not np.all(np.isfinite(d)) or np.any(d == 0):
+        raise ValueError(f"d must hold {A.shape[0]} finite non-zero values")
+    G = control.ss(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :], D)
+    src = second_order_source(sys)
+    if src is not None:
+        old = sys.second_order.scale
+        G.second_order = _SecondOrder(*src, *(np.array(m, dtype=float, copy=True)
+                                              for m in (G.A, G.B, G.C, G.D)),
+                                      scale=d if old is None else old * d)
+    return G
 
 
 def second_order_source(sys):
     """The ``(MechanicalSystem, output)`` a state-space model was built from by
-    :func:`first_order_ss`, or None (any other model, or one whose matrices have changed since).
+    :func:`first_order_ss` (possibly rescaled by :func:`scale_states`), or None (any other
+    model, or one whose matrices have changed since).
     """
     rec = getattr(sys, "second_order", None)
     if not isinstance(rec, _SecondOrder):
@@ -358,6 +379,9 @@ def working_realization(sys, with_transform=False):
     src = second_order_source(sys)
     if src is not None:
         work, T = modal_coordinates_ss(*src)
+        scale = sys.second_order.scale
+        if scale is not None:
+            T = T / scale[:, None]
         mats = tuple(np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
         return (mats, T) if with_transform else mats
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))

@@ -30,8 +30,9 @@ def scaled_ss(sys):
     of :func:`~avi_helpers.realization.first_order_ss` differ in size by about the highest
     natural frequency; scaled, the eigenvectors of ``A`` are far better conditioned (for the
     example plate model ``cond(V)`` drops from about 1.5e6 to about 1e2), which helps every
-    later step that works on the realisation (modal form, synthesis, simulation);
-    :func:`~avi_helpers.realization.frequency_response` applies the same scaling itself.
+    later step that works on the realisation (modal form, synthesis, simulation). A model
+    of a structure keeps its structure (:func:`~avi_helpers.realization.scale_states`), so
+    that its frequency responses and norms are still computed from M, C, K.
 
     Parameters
     ----------
@@ -41,11 +42,13 @@ def scaled_ss(sys):
     -------
     control.StateSpace
     """
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    from .realization import scale_states
+
+    A = np.asarray(sys.A, dtype=float)
     if A.shape[0] == 0:
         return sys
     _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
-    return control.ss(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :], D)
+    return scale_states(sys, d)
 
 
 @dataclass

@@ -271,3 +271,26 @@ def test_chain_example_file():
     ref = chain_3dof()
     np.testing.assert_array_equal(m.system.K, ref["K"])
     assert set(model_plants(m)) == {"force", "accel"}
+
+
+def test_scaled_plant_keeps_structure():
+    from avi_helpers.realization import ModalForm, scale_states, second_order_source
+    from avi_helpers.subject import scaled_ss
+    s = stiff_two_dof()
+    g = first_order_ss(s, "accel")
+    gs = scaled_ss(g)
+    assert second_order_source(gs) == (s, "accel")
+    w = np.array([1e-4, 9.19e-3, 1.0, 1e4])
+    np.testing.assert_array_equal(frequency_response(gs, w), frequency_response(g, w))
+    mf = ModalForm(gs)          # its transform maps to the scaled states
+    A, B = np.asarray(gs.A), np.asarray(gs.B)
+    # (to the round-off of the ill-conditioned [x, x'] coordinates: eps cond(T) ||A||)
+    tol = 1e3 * np.finfo(float).eps * np.linalg.cond(mf.T)
+    np.testing.assert_allclose(np.linalg.solve(mf.T, A @ mf.T), np.asarray(mf.sys.A),
+                               atol=tol * np.abs(A).max())
+    np.testing.assert_allclose(np.linalg.solve(mf.T, B), np.asarray(mf.sys.B),
+                               atol=tol * np.abs(B).max())
+    mf0 = ModalForm(g)          # the same modal form, from the unscaled states
+    np.testing.assert_allclose(np.asarray(mf0.sys.A), np.asarray(mf.sys.A), rtol=1e-14)
+    with pytest.raises(ValueError, match="non-zero"):
+        scale_states(g, np.zeros(4))
