@@ -121,6 +121,22 @@ def second_order_source(sys):
     return rec.system, rec.output
 
 
+def _modal_pieces(system):
+    """``(omega, Phi, S, Phi^T C Phi, A)`` of :func:`modal_coordinates_ss` (one eigen-solve)."""
+    n = system.n
+    omega, Phi = mass_normalised_modes(system.M, system.K)
+    S = np.where(omega > 0, omega, 1.0)
+    Ch = Phi.T @ system.C @ Phi
+    Ch = 0.5 * (Ch + Ch.T)
+    # entries at the round-off level of the product (e.g. the off-diagonal terms of a
+    # proportional damping) are zero: the modes then decouple exactly
+    pn = np.linalg.norm(Phi, axis=0)
+    cn = np.linalg.norm(system.C, 2) if n else 0.0
+    Ch[np.abs(Ch) <= 8 * n * np.finfo(float).eps * cn * np.outer(pn, pn)] = 0.0
+    A = np.block([[np.zeros((n, n)), np.diag(S)], [-np.diag(omega**2 / S), -Ch]])
+    return omega, Phi, S, Ch, A
+
+
 def modal_coordinates_ss(system, output="force"):
     """The model of :func:`first_order_ss` in scaled undamped-modal coordinates.
 
@@ -145,17 +161,8 @@ def modal_coordinates_ss(system, output="force"):
     if output not in _OUTPUTS:
         raise ValueError(f"output must be one of {_OUTPUTS}, got {output!r}")
     n = system.n
-    omega, Phi = mass_normalised_modes(system.M, system.K)
+    omega, Phi, S, Ch, A = _modal_pieces(system)
     om2 = omega**2
-    S = np.where(omega > 0, omega, 1.0)
-    Ch = Phi.T @ system.C @ Phi
-    Ch = 0.5 * (Ch + Ch.T)
-    # entries at the round-off level of the product (e.g. the off-diagonal terms of a
-    # proportional damping) are zero: the modes then decouple exactly
-    pn = np.linalg.norm(Phi, axis=0)
-    cn = np.linalg.norm(system.C, 2) if n else 0.0
-    Ch[np.abs(Ch) <= 8 * n * np.finfo(float).eps * cn * np.outer(pn, pn)] = 0.0
-    A = np.block([[np.zeros((n, n)), np.diag(S)], [-np.diag(om2 / S), -Ch]])
     pq, pv = Phi.T @ system.q, Phi.T @ system.v
     B = np.concatenate([np.zeros(n), pq])[:, None]
     if output == "force":
@@ -221,19 +228,23 @@ def frequency_response_function(sys, method="auto"):
     if src is None:
         return _ss_frf_function(*working_realization(sys))
     system, output = src
-    f = _decoupled_frf_function(system, output)
-    if f is not None:
-        return f
+    omega, Phi, S, Ch, A = _modal_pieces(system)
+    pq, pv = Phi.T @ system.q, Phi.T @ system.v
+    if not np.any(Ch - np.diag(np.diag(Ch))):
+        return _decoupled_frf_function(system, output, omega, pq, pv, np.diag(Ch))
     if method == "solve" or (method == "auto" and system.n <= _DIRECT_MAX):
         return lambda w: _direct_frf(system, output, np.asarray(w, dtype=float))
-    disp = _ss_frf_function(*working_realization(first_order_ss(system, "disp")))
+    # displacement-type outputs q^T x, v^T x on the states [S eta, eta'] (D = 0, CB = 0)
+    n = system.n
+    B = np.concatenate([np.zeros(n), pq])[:, None]
+    eig = block_eig(A)
+    zero = np.zeros((1, 1))
+    disp = _ss_frf_function(A, B, np.concatenate([pv / S, np.zeros(n)])[None, :], zero, eig)
     if output == "disp":
         return disp
     if output == "accel":
         return lambda w: -(np.asarray(w, dtype=float) ** 2) * disp(w)
-    sq = _ss_frf_function(*working_realization(first_order_ss(
-        MechanicalSystem(system.M, system.C, system.K, system.q, system.q, system.k, system.c),
-        "disp")))
+    sq = _ss_frf_function(A, B, np.concatenate([pq / S, np.zeros(n)])[None, :], zero, eig)
     return lambda w: 1.0 - (system.k + 1j * np.asarray(w, dtype=float) * system.c) * sq(w)
 
 
@@ -257,7 +268,7 @@ def _direct_frf(system, output, w):
     return -(w**2) * out if output == "accel" else out
 
 
-def _ss_frf_function(A, B, C, D):
+def _ss_frf_function(A, B, C, D, eig=None):
     """``w -> D + C (i w I - A)^-1 B`` from one eigen-decomposition, in the form with the
     smaller round-off bound at each frequency: the modal sum ``sum P_j(s)`` (each conjugate
     pair one real second-order term), or, above the poles, ``CB / s + sum (P_j(s) - a_j / s)``,
@@ -266,7 +277,7 @@ def _ss_frf_function(A, B, C, D):
     d0 = D[0, 0]
     if A.shape[0] == 0:
         return lambda w: np.full(np.shape(w), d0, dtype=complex)
-    lam, V = block_eig(A)
+    lam, V = block_eig(A) if eig is None else eig
     if not np.linalg.cond(V) < 1e6:
         # the modal sum loses about cond(V) * eps relative: solve per frequency instead
         eye = np.eye(A.shape[0])
@@ -315,19 +326,11 @@ def _ss_frf_function(A, B, C, D):
     return frf
 
 
-def _decoupled_frf_function(system, output):
+def _decoupled_frf_function(system, output, omega, pq, pv, cd):
     """``w ->`` eqs. (3), (8)-(10) summed mode by mode when the damping is diagonal in the
     undamped modes (proportional, to round-off): each term ``/(omega_r^2 - w^2 + i w c_r)``
     is formed directly, so no pair of conjugate pole terms cancels and no feed-through
-    cancels the quasi-static part of the acceleration. None if the damping couples modes."""
-    work, _ = modal_coordinates_ss(system, output)
-    n = system.n
-    Ch = -np.asarray(work.A)[n:, n:]
-    if np.any(Ch - np.diag(np.diag(Ch))):
-        return None
-    omega, Phi = mass_normalised_modes(system.M, system.K)
-    pq, pv = Phi.T @ system.q, Phi.T @ system.v
-    cd = np.diag(Ch)
+    cancels the quasi-static part of the acceleration."""
 
     def frf(w):
         w = np.atleast_1d(np.asarray(w, dtype=float))

@@ -37,13 +37,13 @@ def require_stable(sys, what="system"):
 def hinf_norm(sys, tol=1e-10, return_freq=False):
     """H-infinity norm, eq. (32): ``sup_w sigma_max(G(i w))`` of a stable system.
 
-    The peak is searched on an accurate frequency response (a model from
-    :func:`~avi_helpers.realization.first_order_ss` in its scaled modal coordinates, any other
-    one balanced and diagonalised, or solved per frequency if nearly defective): at zero
-    frequency, at every pole's natural and damped frequency and on a +/- 4 half-bandwidth
-    comb around it, on a log grid, and at infinity (``sigma_max(D)``); each local maximum is
-    refined by Brent's method. The candidate ``gamma`` is then tested with the Hamiltonian
-    matrix of the level set ``sigma_max(G(i w)) = gamma (1 + tol)`` (Boyd-Balakrishnan /
+    The peak is searched on an accurate frequency response (a model of a structure from its
+    M, C, K, see :func:`~avi_helpers.realization.frequency_response`; any other one balanced
+    and diagonalised, or solved per frequency if nearly defective): at zero frequency, at
+    every pole's natural and damped frequency and on a +/- 4 half-bandwidth comb around it,
+    on a log grid, and at infinity (``sigma_max(D)``); each local maximum within 10 % of the
+    largest is refined by Brent's method. The candidate ``gamma`` is then tested with the
+    Hamiltonian matrix of the level set ``sigma_max(G(i w)) = gamma (1 + tol)`` (Boyd-Balakrishnan /
     Bruinsma-Steinbuch): the frequencies of its (numerically) imaginary eigenvalues and the
     midpoints between them are searched too, until no frequency raises the value by more
     than ``tol`` relative. The returned value is attained at the returned frequency (a lower
@@ -128,7 +128,8 @@ class _FrequencyEvaluator:
         return (f_r, float(res.x)) if f_r > f_c else (f_c, wc)
 
     def _search(self, grid):
-        """Refine every local maximum of sigma on ``grid`` within half of the best value."""
+        """Refine every local maximum of sigma on ``grid`` within 10 % of the best value (the
+        combs sample an isolated resonance to 3 %; the Hamiltonian test catches the rest)."""
         grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
         vals = self.sigma(grid)
         best_i = int(np.argmax(vals))
@@ -137,7 +138,7 @@ class _FrequencyEvaluator:
         for i in range(n):
             left = vals[i - 1] if i > 0 else -np.inf
             right = vals[i + 1] if i < n - 1 else -np.inf
-            if vals[i] >= left and vals[i] >= right and vals[i] >= 0.5 * best[0]:
+            if vals[i] >= left and vals[i] >= right and vals[i] >= 0.9 * best[0]:
                 wl = grid[i - 1] if i > 0 else grid[i]
                 wh = grid[i + 1] if i < n - 1 else grid[i]
                 cand = self._refine(wl, grid[i], wh)
