@@ -9,6 +9,16 @@ makes the per-mode Gramians comparable across modes.
 
 Frequency responses of a modal model are a vectorised sum of its modal terms (about 20x
 faster than ``control.frequency_response`` at 1e4 points on 84 states, see ``benchmarks/``).
+
+Accuracy on structures with stiff and soft parts. The states ``[x, x']`` of
+:func:`first_order_ss` differ in size by the natural frequencies; when these span many decades
+(1e-2 to 1e4 rad/s, say) no diagonal scaling suits every mode, the eigenvectors of ``A`` are
+ill-conditioned and the soft modes' poles lose most of their digits. A model returned by
+:func:`first_order_ss` therefore remembers the mechanical system it came from, and
+:func:`frequency_response`, :class:`ModalForm` and the norms of :mod:`avi_helpers.reduction`
+work on the same transfer function in scaled undamped-modal coordinates
+(:func:`modal_coordinates_ss`: states ``omega_r eta_r`` and ``eta_r'``), where ``A`` is close to
+normal. The memory is dropped as soon as the model's matrices change.
 """
 
 from dataclasses import dataclass
@@ -18,10 +28,11 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .modal import MechanicalSystem, check_finite
+from .modal import MechanicalSystem, check_finite, mass_normalised_modes
 
-__all__ = ["first_order_ss", "ModalForm", "frequency_response", "is_stable", "zeros",
-           "pole_zero_distance"]
+__all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source", "scale_states",
+           "working_realization", "block_eig", "frequency_response_function", "ModalForm",
+           "frequency_response", "is_stable", "zeros", "pole_zero_distance"]
 
 _OUTPUTS = ("force", "accel", "disp")
 
@@ -60,7 +71,111 @@ def first_order_ss(system, output="force"):
     else:
         C = np.concatenate([system.v, np.zeros(n)])[None, :]
         D = np.array([[0.0]])
-    return control.ss(A, B, C, D)
+    G = control.ss(A, B, C, D)
+    G.second_order = _SecondOrder(system, output, *(np.array(m, dtype=float, copy=True)
+                                                    for m in (G.A, G.B, G.C, G.D)))
+    return G
+
+
+@dataclass
+class _SecondOrder:
+    system: MechanicalSystem
+    output: str
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    scale: np.ndarray = None     # [x; x'] = scale * (these states); None: the states [x, x']
+
+
+def scale_states(sys, d):
+    """The realisation with states ``x / d`` (``d`` a vector of powers of 2 makes it exact in
+    floating point): ``A -> D^-1 A D``, ``B -> D^-1 B``, ``C -> C D``, same transfer function.
+    A model from :func:`first_order_ss` keeps its structure (see :func:`second_order_source`).
+    """
+    d = np.asarray(d, dtype=float).ravel()
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if d.shape != (A.shape[0],) or not np.all(np.isfinite(d)) or np.any(d == 0):
+        raise ValueError(f"d must hold {A.shape[0]} finite non-zero values")
+    G = control.ss(A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :], D)
+    src = second_order_source(sys)
+    if src is not None:
+        old = sys.second_order.scale
+        G.second_order = _SecondOrder(*src, *(np.array(m, dtype=float, copy=True)
+                                              for m in (G.A, G.B, G.C, G.D)),
+                                      scale=d if old is None else old * d)
+    return G
+
+
+def second_order_source(sys):
+    """The ``(MechanicalSystem, output)`` a state-space model was built from by
+    :func:`first_order_ss` (possibly rescaled by :func:`scale_states`), or None (any other
+    model, or one whose matrices have changed since).
+    """
+    rec = getattr(sys, "second_order", None)
+    if not isinstance(rec, _SecondOrder):
+        return None
+    for name in ("A", "B", "C", "D"):
+        if not np.array_equal(np.asarray(getattr(sys, name), dtype=float), getattr(rec, name)):
+            return None
+    return rec.system, rec.output
+
+
+def _modal_pieces(system):
+    """``(omega, Phi, S, Phi^T C Phi, A)`` of :func:`modal_coordinates_ss` (one eigen-solve)."""
+    n = system.n
+    omega, Phi = mass_normalised_modes(system.M, system.K)
+    S = np.where(omega > 0, omega, 1.0)
+    Ch = Phi.T @ system.C @ Phi
+    Ch = 0.5 * (Ch + Ch.T)
+    # entries at the round-off level of the product (e.g. the off-diagonal terms of a
+    # proportional damping) are zero: the modes then decouple exactly
+    pn = np.linalg.norm(Phi, axis=0)
+    cn = np.linalg.norm(system.C, 2) if n else 0.0
+    Ch[np.abs(Ch) <= 8 * n * np.finfo(float).eps * cn * np.outer(pn, pn)] = 0.0
+    A = np.block([[np.zeros((n, n)), np.diag(S)], [-np.diag(omega**2 / S), -Ch]])
+    return omega, Phi, S, Ch, A
+
+
+def modal_coordinates_ss(system, output="force"):
+    """The model of :func:`first_order_ss` in scaled undamped-modal coordinates.
+
+    With the mass-normalised modes ``x = Phi eta`` of eq. (4) (``Phi^T K Phi = Omega^2``,
+    ``Phi^T M Phi = I``) the states are ``z = [S eta, eta']``, ``S = diag(s_r)``,
+    ``s_r = omega_r`` (1 for a rigid-body mode), so that
+
+    ``A = [[0, S], [-Omega^2 S^-1, -Phi^T C Phi]]``, ``B = [0; Phi^T q]``:
+
+    ``A`` is close to normal for light damping, whatever the spread of the natural
+    frequencies, and its eigen-decomposition is accurate. The transfer function is that of
+    :func:`first_order_ss` (same output equations, eqs. (8) and (10)).
+
+    Returns
+    -------
+    sys : control.StateSpace
+    T : (2n, 2n) ndarray
+        ``[x; x'] = T z``.
+    """
+    if not isinstance(system, MechanicalSystem):
+        raise ValueError(f"expected a MechanicalSystem, got {type(system).__name__}")
+    if output not in _OUTPUTS:
+        raise ValueError(f"output must be one of {_OUTPUTS}, got {output!r}")
+    n = system.n
+    omega, Phi, S, Ch, A = _modal_pieces(system)
+    om2 = omega**2
+    pq, pv = Phi.T @ system.q, Phi.T @ system.v
+    B = np.concatenate([np.zeros(n), pq])[:, None]
+    if output == "force":
+        C = np.concatenate([-system.k * pq / S, -system.c * pq])[None, :]
+        D = np.array([[1.0]])
+    elif output == "accel":
+        C = np.concatenate([-pv * om2 / S, -pv @ Ch])[None, :]
+        D = np.array([[pv @ pq]])
+    else:
+        C = np.concatenate([pv / S, np.zeros(n)])[None, :]
+        D = np.array([[0.0]])
+    T = np.block([[Phi / S[None, :], np.zeros((n, n))], [np.zeros((n, n)), Phi]])
+    return control.ss(A, B, C, D), T
 
 
 def is_stable(sys, margin=0.0):
@@ -74,31 +189,213 @@ def _siso(sys, who):
         raise ValueError(f"{who} handles SISO systems only, got {sys.noutputs}x{sys.ninputs}")
 
 
-def frequency_response(sys, w):
+def frequency_response(sys, w, method="auto"):
     """Complex frequency response ``G(i w)`` of a SISO state-space system at ``w`` (rad/s).
 
-    Balances ``A`` (diagonal scaling), diagonalises it once and sums the modal terms; falls
-    back to a solve per frequency when the eigenvectors are still ill-conditioned
-    (a nearly defective ``A``).
+    A model from :func:`first_order_ss` is evaluated from its structure: mode by mode when
+    the damping is proportional (to round-off); else, up to 24 DOFs (or with
+    ``method="solve"``), by a solve of ``(K - w^2 M + i w C) x = q`` per frequency (backward
+    stable: accurate to about eps times its condition number); else from the displacement
+    responses ``q^T x``, ``v^T x`` in scaled modal coordinates (:func:`modal_coordinates_ss`),
+    so that neither the acceleration's feed-through nor the force's unit term cancels a
+    computed quasi-static part. Any other model is balanced (diagonal scaling). ``A`` is
+    diagonalised (block by block, :func:`block_eig`) and the modal terms summed, each
+    conjugate pair as one real second-order term, in whichever of two equivalent forms has
+    the smaller round-off bound at each frequency; a solve per frequency is the fallback
+    when the eigenvectors are ill-conditioned (a nearly defective ``A``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+    w : array_like
+        Frequencies (rad/s).
+    method : {"auto", "solve", "modal"}
+        For a model from :func:`first_order_ss` with non-proportional damping: a solve per
+        frequency (``"solve"``), the modal sum (``"modal"``), or the first up to 24 DOFs and
+        the second above (``"auto"``). Other models always use the modal sum.
     """
-    _siso(sys, "frequency_response")
     w = check_finite("w", np.asarray(w, dtype=float))
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    s = 1j * w
+    return frequency_response_function(sys, method)(w)
+
+
+def frequency_response_function(sys, method="auto"):
+    """The evaluation of :func:`frequency_response` as a function of ``w`` alone, with the
+    decompositions done once (for many calls, e.g. a peak search)."""
+    _siso(sys, "frequency_response")
+    if method not in ("auto", "solve", "modal"):
+        raise ValueError(f"method must be 'auto', 'solve' or 'modal', got {method!r}")
+    src = second_order_source(sys)
+    if src is None:
+        return _ss_frf_function(*working_realization(sys))
+    system, output = src
+    omega, Phi, S, Ch, A = _modal_pieces(system)
+    pq, pv = Phi.T @ system.q, Phi.T @ system.v
+    if not np.any(Ch - np.diag(np.diag(Ch))):
+        return _decoupled_frf_function(system, output, omega, pq, pv, np.diag(Ch))
+    if method == "solve" or (method == "auto" and system.n <= _DIRECT_MAX):
+        return lambda w: _direct_frf(system, output, np.asarray(w, dtype=float))
+    # displacement-type outputs q^T x, v^T x on the states [S eta, eta'] (D = 0, CB = 0)
+    n = system.n
+    B = np.concatenate([np.zeros(n), pq])[:, None]
+    eig = block_eig(A)
+    zero = np.zeros((1, 1))
+    disp = _ss_frf_function(A, B, np.concatenate([pv / S, np.zeros(n)])[None, :], zero, eig)
+    if output == "disp":
+        return disp
+    if output == "accel":
+        return lambda w: -(np.asarray(w, dtype=float) ** 2) * disp(w)
+    sq = _ss_frf_function(A, B, np.concatenate([pq / S, np.zeros(n)])[None, :], zero, eig)
+    return lambda w: 1.0 - (system.k + 1j * np.asarray(w, dtype=float) * system.c) * sq(w)
+
+
+_DIRECT_MAX = 24     # structures up to this many DOFs: one solve of eq. (1) per frequency
+
+
+def _direct_frf(system, output, w):
+    """Eqs. (8)-(10) by a solve of ``(K - w^2 M + i w C) x = q`` per frequency (batched)."""
+    n = system.n
+    wq = system.q if output == "force" else system.v
+    out = np.empty(w.shape, dtype=complex)
+    step = max(1, int(2e6 // max(n * n, 1)))
+    for i0 in range(0, w.size, step):
+        ww = w[i0:i0 + step]
+        Z = system.K[None] - (ww**2)[:, None, None] * system.M[None] \
+            + 1j * ww[:, None, None] * system.C[None]
+        x = np.linalg.solve(Z, np.broadcast_to(system.q.astype(complex), (ww.size, n))[..., None])
+        out[i0:i0 + step] = x[..., 0] @ wq
+    if output == "force":
+        return 1.0 - (system.k + 1j * w * system.c) * out
+    return -(w**2) * out if output == "accel" else out
+
+
+def _ss_frf_function(A, B, C, D, eig=None):
+    """``w -> D + C (i w I - A)^-1 B`` from one eigen-decomposition, in the form with the
+    smaller round-off bound at each frequency: the modal sum ``sum P_j(s)`` (each conjugate
+    pair one real second-order term), or, above the poles, ``CB / s + sum (P_j(s) - a_j / s)``,
+    whose ``1/s`` parts are summed exactly in ``CB`` (which the terms of the first form would
+    cancel, e.g. for a displacement output, where ``CB = 0``)."""
+    d0 = D[0, 0]
     if A.shape[0] == 0:
-        return np.full(w.shape, D[0, 0], dtype=complex)
-    # diagonal balancing in powers of 2 (exact): the states [x, x'] of a structural model differ
-    # in size by about its highest natural frequency, which spoils the eigenvectors' condition
-    _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
-    A, B, C = A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :]
-    lam, V = np.linalg.eig(A)
-    # the modal sum loses about cond(V) * eps relative: use it only when V is well conditioned
-    if np.linalg.cond(V) < 1e6:
-        cv = (C @ V).ravel()
-        vb = np.linalg.solve(V, B).ravel()
-        return (cv * vb) @ (1.0 / (s[None, :] - lam[:, None])) + D[0, 0]
-    eye = np.eye(A.shape[0])
-    return np.array([(C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s]) + D[0, 0]
+        return lambda w: np.full(np.shape(w), d0, dtype=complex)
+    lam, V = block_eig(A) if eig is None else eig
+    if not np.linalg.cond(V) < 1e6:
+        # the modal sum loses about cond(V) * eps relative: solve per frequency instead
+        eye = np.eye(A.shape[0])
+        return lambda w: np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0]
+                                   for x in np.atleast_1d(w)]) + d0
+    r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
+    used = np.zeros(lam.size, dtype=bool)
+    pairs = []
+    for i in range(lam.size - 1):
+        if not used[i] and lam[i].imag > 0 and lam[i + 1] == np.conj(lam[i]):
+            used[i] = used[i + 1] = True
+            pairs.append(i)
+    p = np.array(pairs, dtype=int)
+    # pair: (a1 s + a0) / (s^2 + b1 s + b0); single pole: r / (s - l)
+    rr = 0.5 * (r[p] + np.conj(r[p + 1]))
+    lp = lam[p]
+    a1, a0 = 2 * rr.real, -2 * (rr * np.conj(lp)).real
+    b1, b0 = -2 * lp.real, lp.real**2 + lp.imag**2
+    rs, ls = r[~used], lam[~used]
+    cb = float((C @ B)[0, 0])
+
+    def frf(w):
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        s = 1j * w
+        den = (b0[:, None] - (w**2)[None, :]) + 1j * b1[:, None] * w[None, :]
+        dens = s[None, :] - ls[:, None]
+        t_pair = (a1[:, None] * s[None, :] + a0[:, None]) / den
+        t_single = rs[:, None] / dens
+        out = d0 + t_pair.sum(axis=0) + t_single.sum(axis=0)
+        bound1 = np.abs(t_pair).sum(axis=0) + np.abs(t_single).sum(axis=0)
+        nz = w != 0
+        if np.any(nz):
+            sn = s[nz]
+            # P - a1/s = ((a0 - a1 b1) s - a1 b0) / (s (s^2 + b1 s + b0));
+            # r/(s-l) - r/s = r l / (s (s-l))
+            u_pair = ((a0 - a1 * b1)[:, None] * sn[None, :] - (a1 * b0)[:, None]) \
+                / (sn[None, :] * den[:, nz])
+            u_single = (rs * ls)[:, None] / (sn[None, :] * dens[:, nz])
+            form2 = cb / sn + u_pair.sum(axis=0) + u_single.sum(axis=0)
+            bound2 = abs(cb) / np.abs(sn) + np.abs(u_pair).sum(axis=0) \
+                + np.abs(u_single).sum(axis=0)
+            better = bound2 < bound1[nz]
+            out[np.flatnonzero(nz)[better]] = d0 + form2[better]
+        return out
+
+    return frf
+
+
+def _decoupled_frf_function(system, output, omega, pq, pv, cd):
+    """``w ->`` eqs. (3), (8)-(10) summed mode by mode when the damping is diagonal in the
+    undamped modes (proportional, to round-off): each term ``/(omega_r^2 - w^2 + i w c_r)``
+    is formed directly, so no pair of conjugate pole terms cancels and no feed-through
+    cancels the quasi-static part of the acceleration."""
+
+    def frf(w):
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        den = (omega**2)[:, None] - (w**2)[None, :] + 1j * w[None, :] * cd[:, None]
+        if output == "force":
+            return 1.0 - (system.k + 1j * w * system.c) * ((pq * pq) @ (1.0 / den))
+        h = (pv * pq) @ (1.0 / den)
+        return -(w**2) * h if output == "accel" else h
+
+    return frf
+
+
+def block_eig(A):
+    """Eigenvalues and right eigenvectors of ``A``, block by block.
+
+    The states are split into the connected components of the graph of ``A``'s non-zero
+    entries (decoupled subsystems: the modes of a proportionally damped structure in modal
+    coordinates, the two parts of a difference system, ...) and each block is decomposed on
+    its own, so that each eigenvalue carries an error relative to its own block's norm,
+    not to the largest one.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=complex), np.zeros((0, 0), dtype=complex)
+    ncomp, label = connected_components(A != 0, directed=False)
+    if ncomp == 1:
+        return np.linalg.eig(A)
+    lam = np.zeros(n, dtype=complex)
+    V = np.zeros((n, n), dtype=complex)
+    pos = 0
+    for c in range(ncomp):
+        idx = np.flatnonzero(label == c)
+        lc, Vc = np.linalg.eig(A[np.ix_(idx, idx)])
+        cols = np.arange(pos, pos + idx.size)
+        lam[cols] = lc
+        V[np.ix_(idx, cols)] = Vc
+        pos += idx.size
+    return lam, V
+
+
+def working_realization(sys, with_transform=False):
+    """``(A, B, C, D)`` of a realisation of ``sys`` fit for eigen-decompositions (and the
+    transform ``x_sys = T x_work`` if asked): the scaled modal coordinates of a model from
+    :func:`first_order_ss` (:func:`modal_coordinates_ss`), else ``sys`` balanced by an exact
+    diagonal scaling (LAPACK ``gebal``, powers of 2). The transfer function is unchanged."""
+    src = second_order_source(sys)
+    if src is not None:
+        work, T = modal_coordinates_ss(*src)
+        scale = sys.second_order.scale
+        if scale is not None:
+            T = T / scale[:, None]
+        mats = tuple(np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
+        return (mats, T) if with_transform else mats
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if A.shape[0] == 0:
+        d = np.ones(0)
+    else:
+        # diagonal balancing in powers of 2 (exact): the states [x, x'] of a structural model
+        # differ in size by about its highest natural frequency
+        _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
+        A, B, C = A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :]
+    return ((A, B, C, D), np.diag(d)) if with_transform else (A, B, C, D)
 
 
 @dataclass
@@ -122,7 +419,9 @@ class ModalForm:
     sys : control.StateSpace
         The block-diagonal realisation, same D.
     T : ndarray
-        Similarity transform, ``x_original = T z``.
+        Similarity transform, ``x_original = T z``. The eigen-decomposition is done in the
+        scaled modal coordinates of a model from :func:`first_order_ss`, else on the balanced
+        ``A``; ``T`` includes that change of coordinates.
     poles : ndarray
         One pole per mode, ``Im >= 0``, sorted by ``Im`` (real poles first, by magnitude).
     f_hz, f_damped_hz, zeta : ndarray
@@ -134,8 +433,10 @@ class ModalForm:
         if not isinstance(sys, control.StateSpace):
             raise ValueError(f"expected a control.StateSpace, got {type(sys).__name__}")
         _siso(sys, "ModalForm")
-        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-        lam, V = np.linalg.eig(A)
+        (A, B, C, D), T0 = working_realization(sys, with_transform=True)
+        if A.shape[0] == 0:
+            raise ValueError("the system has no states: there are no modes")
+        lam, V = block_eig(A)
         cond = np.linalg.cond(V)
         if not np.isfinite(cond) or cond > cond_max:
             raise ValueError(f"A is (nearly) defective: eigenvector condition number {cond:.3g} "
@@ -188,12 +489,12 @@ class ModalForm:
                 Bm[blk.idx.start + 1] = 0.0
             else:
                 Ab[blk.idx, blk.idx] = p.real
-        self.T = T
+        self.T = T0 @ T
         self._blocks = blocks
         self.sys = control.ss(Ab, Bm, Cm, D)
         self.D = float(D[0, 0])
         self.poles = np.array([b.pole for b in blocks])
-        self._verify(sys)
+        self._verify(control.ss(A, B, C, D))
 
     def _verify(self, original, rtol=1e-7):
         """Check the modal realisation against the original at and around its poles."""
