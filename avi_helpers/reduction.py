@@ -606,6 +606,13 @@ def relative_error_norm(G, Gr, tol=1e-10):
     return float(val)
 
 
+def _well_conditioned(sys):
+    """``sys`` in the realisation of :func:`_gramian_realization` (the real modal form where
+    it exists), as a state-space system with the same transfer function."""
+    A, B, C, D, _ = _gramian_realization(sys)
+    return control.ss(A, B, C, D)
+
+
 def _stochastic_balance(sys):
     """Zeros, the well-conditioned realisation, both stochastic Gramians, their factors and
     the SVD of ``L_o^T L_c`` (the stochastic singular values) of a checked system."""
