@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export JUPYTER_PREFER_ENV_PATH := 1
 export PYDEVD_DISABLE_FILE_VALIDATION := 1
 
-.PHONY: reproduce test bless lab bench env clean git-filter calibrate
+.PHONY: reproduce test bless lab bench env clean git-filter calibrate browser
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,7 +31,18 @@ env: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/python -m avi_helpers.reproduce $(ARGS)
 
-test: $(STAMP)
+# The JupyterLab browser test drives Debian's Chromium (Playwright cannot download a browser
+# here): installed with apt where it is missing and we are root, else a clear error.
+CHROMIUM ?= /usr/bin/chromium
+export AVI_REPRO_CHROMIUM := $(CHROMIUM)
+browser:
+	@test -x $(CHROMIUM) || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing Debian's chromium for the JupyterLab browser test"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  else echo "the JupyterLab browser test needs Chromium at $(CHROMIUM): install Debian's chromium package, or set CHROMIUM=/path/to/chromium"; exit 1; fi; }
+
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -q tests --nbval-lax --nbval-current-env notebooks
 
 # After a deliberate change that moves reproduced numbers: rerun every notebook in the paper's
