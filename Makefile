@@ -63,7 +63,7 @@ calibrate: $(STAMP)
 	$(BIN)/python -m avi_helpers.engine.updating $(ARGS)
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/run.py $(ARGS)
 
 clean:
 	rm -rf results

@@ -38,6 +38,7 @@ import slycot
 
 from .realization import is_stable, zeros
 from .reduction import balanced_truncation, gramians, hinf_norm
+from .lti import matrices as _mats, state_space as _ss
 
 __all__ = [
     "shelf", "band_weight", "VWeight", "v_weight", "lowest_modes", "design_model",
@@ -49,16 +50,6 @@ __all__ = [
     "pointwise_gamma_bound", "weights_from_params", "Design", "mixed_sensitivity_design",
     "weight_sweep",
 ]
-
-
-def _ss(A, B, C, D):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        return control.ss(np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C), np.atleast_2d(D))
-
-
-def _mats(sys):
-    return tuple(np.array(m, dtype=float, ndmin=2) for m in (sys.A, sys.B, sys.C, sys.D))
 
 
 def _as_ss(sys, what):

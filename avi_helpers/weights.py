@@ -29,6 +29,7 @@ import numpy as np
 import scipy.signal as ss
 
 from . import design as dsn
+from .lti import matrices as _mats, state_space as _ss
 
 __all__ = ["elliptic_filter", "band_edge_weight", "parallel", "elliptic_weights",
            "elliptic_design", "with_without_v", "ELLIPTIC_KEYS"]
@@ -36,16 +37,6 @@ __all__ = ["elliptic_filter", "band_edge_weight", "parallel", "elliptic_weights"
 #: Keys of the ``"elliptic"`` weight block (see ``data/design_spec.json``).
 ELLIPTIC_KEYS = ("order", "rp_db", "rs_db", "W1_gain", "W1_floor", "W1_f_lo_hz", "W1_f_hi_hz",
                  "W2_gain", "W2_floor", "W2_f_hz")
-
-
-def _ss(A, B, C, D):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        return control.ss(np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C), np.atleast_2d(D))
-
-
-def _mats(sys):
-    return tuple(np.array(m, dtype=float, ndmin=2) for m in (sys.A, sys.B, sys.C, sys.D))
 
 
 def _cascade(a, b):

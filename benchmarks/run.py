@@ -11,6 +11,9 @@ nominal subframe basis, closed-loop poles, worst in-band |S0| on 200 points), ag
 plain route (the whole engine model built again, ``control.frequency_response`` of the
 closed-loop S); ratio of the per-plant medians over the same samples.
 
+``reproduce_all``: every notebook headless, two at a time (``make reproduce``'s default),
+against one at a time; medians of 3 whole runs each.
+
 ``frf_84_1e4``: frequency response of a synthetic 84-state lightly damped modal model
 (41 mode pairs from 4 to 1900 Hz plus 2 real poles, D = 1) at 1e4 frequencies, by the
 vectorised modal sum of ``ModalForm.frf`` against ``control.frequency_response``.
@@ -100,14 +103,43 @@ def bench_monte_carlo(n=20):
             "repeats": n, "per_500_plants_s": 500 * ours_s}
 
 
-def main():
+def bench_reproduce_all(repeat=3):
+    """Every notebook headless (no HTML): one at a time (the baseline) against two at a time,
+    each into a fresh folder; medians over ``repeat`` runs of each, interleaved."""
+    import tempfile
+
+    from avi_helpers import reproduce
+
+    times = {1: [], 2: []}
+    for _ in range(repeat):
+        for jobs in (1, 2):
+            with tempfile.TemporaryDirectory() as out:
+                t0 = time.perf_counter()
+                status = reproduce.run(None, {}, output_dir=out, html=False, progress=False,
+                                       log=lambda *a: None, jobs=jobs)
+                times[jobs].append(time.perf_counter() - t0)
+                if any(status.values()):
+                    raise RuntimeError(f"a notebook failed: {status}")
+    base_s, ours_s = statistics.median(times[1]), statistics.median(times[2])
+    return {"ours_s": ours_s, "baseline_s": base_s, "ratio": base_s / ours_s, "max_rel_err": 0.0,
+            "repeats": repeat}
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
     root, _, _ = output_dirs()
-    results = {"frf_84_1e4": bench_frf(), "load_5000_sparse": bench_load_sparse(),
-               "monte_carlo_per_plant": bench_monte_carlo()}
+    benches = {"frf_84_1e4": bench_frf, "load_5000_sparse": bench_load_sparse,
+               "monte_carlo_per_plant": bench_monte_carlo, "reproduce_all": bench_reproduce_all}
+    unknown = [a for a in argv if a not in benches]
+    if unknown:
+        raise SystemExit(f"unknown benchmark(s) {unknown}; there are: {', '.join(benches)}")
+    results = {name: benches[name]() for name in (argv or benches)}
     for name, r in results.items():
         print(f"{name}: ours {r['ours_s'] * 1e3:.2f} ms, baseline {r['baseline_s'] * 1e3:.2f} ms, "
               f"ratio {r['ratio']:.1f}x, max rel err {r['max_rel_err']:.2e} (median of {r['repeats']})")
-    (root / "bench.json").write_text(json.dumps(results, indent=1) + "\n")
+    path = root / "bench.json"
+    old = json.loads(path.read_text()) if path.exists() else {}
+    path.write_text(json.dumps(dict(old, **results), indent=1) + "\n")
     return 0
 
 
