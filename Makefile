@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export JUPYTER_PREFER_ENV_PATH := 1
 export PYDEVD_DISABLE_FILE_VALIDATION := 1
 
-.PHONY: reproduce test bless lab bench env clean git-filter calibrate browser
+.PHONY: reproduce test bless lab bench env clean git-filter calibrate browser test-browser
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -42,8 +42,12 @@ browser:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	  else echo "the JupyterLab browser test needs Chromium at $(CHROMIUM): install Debian's chromium package, or set CHROMIUM=/path/to/chromium"; exit 1; fi; }
 
-test: $(STAMP) browser
-	$(BIN)/python -m pytest -q tests --nbval-lax --nbval-current-env notebooks
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not browser" tests --nbval-lax --nbval-current-env notebooks
+
+# JupyterLab driven in a real headless Chromium (slow: every notebook through the UI).
+test-browser: $(STAMP) browser
+	$(BIN)/python -m pytest -q -m browser tests/test_lab_browser.py
 
 # After a deliberate change that moves reproduced numbers: rerun every notebook in the paper's
 # configuration and rewrite data/baseline/ from it, printing what moved.

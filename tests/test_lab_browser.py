@@ -19,6 +19,8 @@ import pytest
 
 from avi_helpers.paths import NOTEBOOKS_DIR
 
+pytestmark = pytest.mark.browser
+
 NOTEBOOKS = sorted(p.name for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
 DRIVER = Path(__file__).with_name("lab_driver.py")
 
