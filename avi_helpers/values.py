@@ -135,7 +135,7 @@ class ValueBook:
     def add(self, key, reproduced, paper=None, unit="", source="", note=""):
         """Record ``key``; ``paper`` is the paper's number (or ``None`` if it prints none).
 
-        Returns ``reproduced`` so that the call can sit inside an expression.
+        Returns nothing, so that a call ending a notebook cell prints no stray ``Out[]``.
         """
         if key in self.values:
             raise ValueError(f"value {key!r} recorded twice")
@@ -143,7 +143,7 @@ class ValueBook:
             paper = None
         self.values[key] = {"paper": _plain(paper), "reproduced": _plain(reproduced),
                             "unit": unit, "source": source, "note": note}
-        return reproduced
+        return None
 
     def verdict(self, key, claim, where, status, evidence, reading=""):
         """Record a verdict on one statement of the paper (the verdict ledger).
