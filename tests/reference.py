@@ -106,3 +106,18 @@ def hamiltonian_has_crossing(sys, gamma, rtol=1e-6):
                   [-gamma * C.T @ np.linalg.solve(S, C), -Ah.T]])
     mu = np.linalg.eigvals(H)
     return bool(np.any(np.abs(mu.real) <= rtol * np.maximum(np.abs(mu), 1e-300)))
+
+
+def modal_plant(freqs_hz, zetas, residues, d=1.0):
+    """``d + sum_r residue_r w_r^2 / (s^2 + 2 zeta_r w_r s + w_r^2)`` as a state-space system
+    (companion blocks): a lightly damped SISO test plant with known modes and residues."""
+    import control
+    import scipy.linalg as sla
+
+    blocks, Bs, Cs = [], [], []
+    for f, z, r in zip(freqs_hz, zetas, residues):
+        w = 2 * np.pi * f
+        blocks.append(np.array([[0.0, 1.0], [-w * w, -2 * z * w]]))
+        Bs.append([[0.0], [1.0]])
+        Cs.append([r * w * w, 0.0])
+    return control.ss(sla.block_diag(*blocks), np.vstack(Bs), np.hstack(Cs)[None, :], [[d]])

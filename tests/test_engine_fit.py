@@ -18,6 +18,17 @@ def report():
     return load_fit_report()
 
 
+def _target_value(tree, target):
+    """The parameter-tree entry a fit target names (its ``path`` and optional ``index``)."""
+    node = tree
+    for k in target["path"].split("."):
+        node = node[k]
+    v = node["value"]
+    for k in target.get("index", []):
+        v = v[k]
+    return v
+
+
 def test_stored_parameters_reproduce_stored_residuals(params, report):
     ev = evaluate(params)
     np.testing.assert_allclose(ev.residual, report["residual"], rtol=1e-6, atol=1e-9)
@@ -33,13 +44,8 @@ def test_every_fitted_value_inside_its_bounds(params):
         assert lo <= fp.fitted <= hi, (fp.name, fp.fitted, fp.bounds)
         # the value in the parameter leaves is the fitted one
         t = fp.targets[0]
-        node = params
-        for k in t["path"].split("."):
-            node = node[k]
-        v = node["value"]
-        for k in t.get("index", []):
-            v = v[k]
-        assert v == pytest.approx(t["nominal"] * fp.fitted / fp.nominal, rel=1e-12)
+        assert _target_value(params, t) == pytest.approx(t["nominal"] * fp.fitted / fp.nominal,
+                                                         rel=1e-12)
 
 
 def test_nominal_start_is_reproducible_from_the_fitted_file(params):
@@ -48,13 +54,7 @@ def test_nominal_start_is_reproducible_from_the_fitted_file(params):
     p0 = apply_parameters(params, fitp, [fp.nominal for fp in fitp])
     for fp in fitp:
         for t in fp.targets:
-            node = p0
-            for k in t["path"].split("."):
-                node = node[k]
-            v = node["value"]
-            for k in t.get("index", []):
-                v = v[k]
-            assert v == pytest.approx(t["nominal"], rel=1e-12)
+            assert _target_value(p0, t) == pytest.approx(t["nominal"], rel=1e-12)
 
 
 def test_short_fit_from_perturbed_start_lowers_the_cost(params):

@@ -7,26 +7,14 @@ import pytest
 from avi_helpers import design as dsn
 from avi_helpers.realization import zeros
 from avi_helpers.reduction import relative_error_norm, stochastic_truncation
-
-
-def _modal_plant(freqs_hz, zetas, residues, d=1.0):
-    """d + sum_r residue_r * w_r^2 / (s^2 + 2 zeta_r w_r s + w_r^2), as a state-space system."""
-    blocks, Bs, Cs = [], [], []
-    for f, z, r in zip(freqs_hz, zetas, residues):
-        w = 2 * np.pi * f
-        blocks.append(np.array([[0.0, 1.0], [-w * w, -2 * z * w]]))
-        Bs.append([[0.0], [1.0]])
-        Cs.append([r * w * w, 0.0])
-    import scipy.linalg as sla
-    A = sla.block_diag(*blocks)
-    return control.ss(A, np.vstack(Bs), np.hstack(Cs)[None, :], [[d]])
+from reference import modal_plant
 
 
 @pytest.fixture(scope="module")
 def plant():
     # lightly damped, minimum phase (alternating-sign residues would not be): a chain-like
     # total-force plant, 1 + sum of positive modal terms
-    return _modal_plant([3.0, 5.0, 11.0, 40.0, 120.0, 300.0], [0.02, 0.03, 0.01, 0.05, 0.02, 0.03],
+    return modal_plant([3.0, 5.0, 11.0, 40.0, 120.0, 300.0], [0.02, 0.03, 0.01, 0.05, 0.02, 0.03],
                         [0.8, 0.5, 0.3, 0.2, 0.1, 0.05])
 
 

@@ -3,12 +3,12 @@
 import control
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
 from avi_helpers import design as dsn
 from avi_helpers import robustness as rob
 from avi_helpers import search as srch
 from avi_helpers.realization import zeros
+from reference import modal_plant
 
 SPEC = dict(band_hz=[30.0, 200.0], s_band_db=-20.0, sf_low_f_hz=10.0, sf_low_db=-20.0,
             outband_hz=[15.0, 400.0])
@@ -18,13 +18,7 @@ PARAMS = dict(order=4, rp_db=0.5, rs_db=40.0, W1_gain=10.6, W1_floor=0.35, W1_f_
 
 
 def _plant(freqs_hz=(4.0, 6.5, 40.0), zetas=(0.03, 0.03, 0.05), res=(0.6, 0.4, 0.1)):
-    blocks, Bs, Cs = [], [], []
-    for f, z, r in zip(freqs_hz, zetas, res):
-        w = 2 * np.pi * f
-        blocks.append(np.array([[0.0, 1.0], [-w * w, -2 * z * w]]))
-        Bs.append([[0.0], [1.0]])
-        Cs.append([r * w * w, 0.0])
-    return control.ss(sla.block_diag(*blocks), np.vstack(Bs), np.hstack(Cs)[None, :], [[1.0]])
+    return modal_plant(freqs_hz, zetas, res)
 
 
 def test_clip_order_notes():
