@@ -212,13 +212,19 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m avi_helpers.baseline", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("action", choices=["check", "bless"])
-    ap.add_argument("values_dir", help="the values/ folder of a default run")
+    ap.add_argument("values_dir", help="the values/ folder of a default run (or the run's "
+                    "output folder holding it)")
     args = ap.parse_args(argv)
+    if (Path(args.values_dir) / "values").is_dir():
+        args.values_dir = str(Path(args.values_dir) / "values")
     try:
         if args.action == "check":
             present = sorted(p.stem for p in Path(args.values_dir).glob("[0-9][0-9]_*.json"))
             absent = sorted(p.stem for p in BASELINE_DIR.glob("[0-9][0-9]_*.json")
                             if p.stem not in present)
+            if not present:
+                print(f"error: no values file (NN_name.json) in {args.values_dir}", file=sys.stderr)
+                return 2
             changes = compare_to_baseline(args.values_dir, notebooks=present)
             if absent:
                 print(f"not in {args.values_dir}, not compared: {', '.join(absent)}")

@@ -38,7 +38,9 @@ import slycot
 
 from .realization import is_stable, zeros
 from .reduction import balanced_truncation, gramians, hinf_norm
-from .lti import matrices as _mats, state_space as _ss
+from .lti import (as_siso as _as_ss, freqresp, lft, matrices as _mats, negate as _negate,
+                  parallel as _parallel, series as _series, stable_unstable_split,
+                  state_space as _ss)
 
 __all__ = [
     "shelf", "band_weight", "VWeight", "v_weight", "lowest_modes", "design_model",
@@ -50,51 +52,6 @@ __all__ = [
     "pointwise_gamma_bound", "weights_from_params", "Design", "mixed_sensitivity_design",
     "weight_sweep",
 ]
-
-
-def _as_ss(sys, what):
-    if isinstance(sys, (int, float, np.integer, np.floating)) and not isinstance(sys, bool):
-        if not np.isfinite(sys):
-            raise ValueError(f"{what} must be finite, got {sys}")
-        return _ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[float(sys)]])
-    if isinstance(sys, control.TransferFunction):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FutureWarning)
-            sys = control.ss(sys)
-    if not isinstance(sys, control.StateSpace):
-        raise ValueError(f"{what} must be a number, control.TransferFunction or StateSpace, "
-                         f"got {type(sys).__name__}")
-    if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ValueError(f"{what} must be SISO, got {sys.noutputs} outputs x {sys.ninputs} inputs")
-    for name, m in zip("ABCD", _mats(sys)):
-        if m.size and not np.all(np.isfinite(m)):
-            raise ValueError(f"{what} has NaN or inf in its {name} matrix")
-    return sys
-
-
-def freqresp(sys, w_rad):
-    """Complex frequency response of a SISO system on ``w_rad`` (rad/s).
-
-    Evaluated by slycot ``tb05ad`` (Hessenberg form, one solve per frequency), which stays
-    accurate when ``A`` is nearly defective, as closed loops with pole/zero cancellations and
-    H-infinity controllers often are; a diagonalisation would lose digits there.
-    """
-    sys = _as_ss(sys, "system")
-    w = np.asarray(w_rad, dtype=float)
-    if not np.all(np.isfinite(w)):
-        raise ValueError("frequencies contain NaN or inf")
-    if sys.nstates == 0:
-        return np.full(w.shape, float(np.asarray(sys.D)[0, 0]), dtype=complex)
-    if sys.nstates > 64:
-        # large structural models (a user's plate, the full engine model): tb05ad reduces A to
-        # Hessenberg form at every frequency, O(n^3) each; one eigendecomposition serves all
-        # frequencies (with its own fallback when the eigenvectors are ill-conditioned)
-        from .realization import frequency_response
-        return frequency_response(sys, w.ravel()).reshape(w.shape)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        h = sys.horner(1j * w.ravel())
-    return np.asarray(h)[0, 0].reshape(w.shape)
 
 
 def _positive(name, x):
@@ -159,17 +116,6 @@ def band_weight(f_lo_hz, f_hi_hz, g_low, g_band, g_high, order=1):
     g0, gb, gi = (_positive(n, g) for n, g in (("g_low", g_low), ("g_band", g_band),
                                                ("g_high", g_high)))
     return _series(shelf(f_lo, g0, gb, order), shelf(f_hi, 1.0, gi / gb, order))
-
-
-def _series(a, b):
-    """``a * b`` for SISO state-space systems (b first, then a), without python-control."""
-    Aa, Ba, Ca, Da = _mats(a)
-    Ab, Bb, Cb, Db = _mats(b)
-    na, nb = Aa.shape[0], Ab.shape[0]
-    A = np.block([[Ab, np.zeros((nb, na))], [Ba @ Cb, Aa]])
-    B = np.vstack([Bb, Ba @ Db])
-    C = np.hstack([Da @ Cb, Ca])
-    return _ss(A, B, C, Da @ Db)
 
 
 def inverse_weight(w_rad, weights, eps=0.0):
@@ -346,11 +292,6 @@ class GeneralizedPlant:
         v = freqresp(self.V, w_rad)
         return np.array([freqresp(self.W1, w_rad) * s * v,
                          -freqresp(self.W2, w_rad) * s * f * v])
-
-
-def _negate(K):
-    A, B, C, D = _mats(K)
-    return _ss(A, B, -C, -D)
 
 
 def _modal_split(A, sel):
@@ -572,33 +513,6 @@ def check_assumptions(P, nw, nu, nz, ny, tol=1e-8):
 # Closed loop and synthesis
 # ----------------------------------------------------------------------------------------------
 
-def lft(P, K, nu=1, ny=1):
-    """Lower linear fractional transformation: ``P`` (inputs ``[w, u]``, outputs ``[z, y]``)
-    closed with ``u = K y``. Formed here from the matrices (no python-control interconnect).
-    """
-    A, B, C, D = _mats(P)
-    Ak, Bk, Ck, Dk = _mats(K)
-    nw, nz = B.shape[1] - nu, C.shape[0] - ny
-    n, nk = A.shape[0], Ak.shape[0]
-    B1, B2 = B[:, :nw], B[:, nw:]
-    C1, C2 = C[:nz], C[nz:]
-    D11, D12, D21, D22 = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
-    R = np.eye(nu) - Dk @ D22
-    if np.linalg.cond(R) > 1e12:
-        raise ValueError("the loop is ill-posed: I - D_K D22 is singular")
-    Ri = np.linalg.inv(R)
-    # u = Ri (Dk C2 x + Ck xk + Dk D21 w);  y = C2 x + D21 w + D22 u
-    Ux, Uk, Uw = Ri @ Dk @ C2, Ri @ Ck, Ri @ Dk @ D21
-    Yx, Yk, Yw = C2 + D22 @ Ux, D22 @ Uk, D21 + D22 @ Uw
-    Acl = np.block([[A + B2 @ Ux, B2 @ Uk], [Bk @ Yx, Ak + Bk @ Yk]])
-    Bcl = np.vstack([B1 + B2 @ Uw, Bk @ Yw])
-    Ccl = np.hstack([C1 + D12 @ Ux, D12 @ Uk])
-    Dcl = D11 + D12 @ Uw
-    if nk == 0:
-        Acl, Bcl, Ccl = Acl[:n, :n], Bcl[:n], Ccl[:, :n]
-    return _ss(Acl, Bcl, Ccl, Dcl)
-
-
 def _time_scale(P, w0):
     """``P(w0 s')``: the plant with frequencies divided by ``w0``."""
     A, B, C, D = _mats(P)
@@ -797,33 +711,6 @@ def pointwise_gamma_bound(G, W1, W2, V, w_rad):
 # ----------------------------------------------------------------------------------------------
 # Controller reduction, minimal realisation, zeros and cancellations
 # ----------------------------------------------------------------------------------------------
-
-def stable_unstable_split(sys, margin=0.0):
-    """Split ``sys = sys_s + sys_u`` with ``sys_s`` stable (poles with real part ``< -margin``)
-    and ``sys_u`` holding the rest (no feedthrough). Ordered real Schur form plus a Sylvester
-    equation decoupling the two blocks."""
-    A, B, C, D = _mats(sys)
-    n = A.shape[0]
-    if n == 0:
-        return sys, _ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.0]])
-    T_, Z, k = sla.schur(A, output="real", sort=lambda re, im: re < -margin)
-    A11, A12, A22 = T_[:k, :k], T_[:k, k:], T_[k:, k:]
-    X = sla.solve_sylvester(A11, -A22, -A12) if 0 < k < n else np.zeros((k, n - k))
-    Tb = np.eye(n)
-    Tb[:k, k:] = X
-    T = Z @ Tb
-    Ti = np.linalg.solve(Tb, Z.T)
-    At, Bt, Ct = Ti @ A @ T, Ti @ B, C @ T
-    s = _ss(At[:k, :k], Bt[:k], Ct[:, :k], D)
-    u = _ss(At[k:, k:], Bt[k:], Ct[:, k:], np.zeros_like(D))
-    return s, u
-
-
-def _parallel(a, b):
-    Aa, Ba, Ca, Da = _mats(a)
-    Ab, Bb, Cb, Db = _mats(b)
-    return _ss(sla.block_diag(Aa, Ab), np.vstack([Ba, Bb]), np.hstack([Ca, Cb]), Da + Db)
-
 
 def minimal_controller(F, tol=1e-9):
     """A minimal realisation of the controller (slycot ``tb01pd`` via ``control.minreal``),

@@ -21,7 +21,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .design import _as_ss, _mats, _negate, _ss, cancellation_distances, freqresp, lft
+from .design import cancellation_distances
+from .lti import (as_siso as _as_ss, freqresp, lft, matrices as _mats, negate as _negate,
+                  state_space as _ss)
 from .reduction import hinf_norm
 
 __all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_stable",

@@ -75,3 +75,10 @@ def test_bless_rewrites_and_reports(tmp_path, default_run):
     saved = json.loads((base / "01_modal_theory.json").read_text())
     assert saved["blessed_at"] and saved["values"]
     assert not any(k.endswith("_seconds") for k in saved["values"])
+
+
+def test_check_cli_refuses_a_folder_without_values(tmp_path, capsys):
+    """An empty folder must not be reported as 'no value differs'."""
+    from avi_helpers.baseline import main
+    assert main(["check", str(tmp_path)]) == 2
+    assert "no values file" in capsys.readouterr().err
