@@ -1,0 +1,540 @@
+"""The engine model beside the paper's: its structure, Table 1, the model-updating fit, and
+the flexible subframe's visibility in the two outputs (Figs. 3-4) with its FE convergence.
+
+Each function here is one step of the engine's comparison with the paper (Sec. 2 and
+Appendix A): it computes what the step compares, records the reproduced numbers and the
+verdicts on the paper in a :class:`~avi_helpers.values.ValueBook`, and returns a
+:class:`Section`, the text lines and Markdown tables to show, in order, together with the
+data later steps use (``section["pair"]``). The computations themselves live in the
+modules below (:mod:`~avi_helpers.engine.classify`, :mod:`~avi_helpers.engine.updating`,
+:mod:`~avi_helpers.engine.analysis`); these functions only assemble and compare them.
+"""
+
+import numpy as np
+
+from ..paths import paper_number
+from ..plotting import db, freq_grid
+from . import build_engine_model, load_table1, plain
+from .analysis import damping_shares, flex_rigid_sweep, frf, max_rel_diff
+from .classify import eigenmode_table, mode_participation, structure_counts
+from .updating import evaluate, fit_parameters, group_statistics, load_fit_report, table_groups
+
+__all__ = ["Section", "markdown_table", "record_missing", "FIT_KEYS", "STRUCTURE_KEYS",
+           "parameter_status", "model_summary", "equilibrium_table", "mode_list",
+           "table1_comparison", "table1_consistency", "fit_summary", "plausibility",
+           "damping_share_table", "structure_targets", "FLEX_KEYS", "force_tends_to_one", "flex_vs_rigid",
+           "flex_rigid_sweep_table", "fe_convergence"]
+
+#: Values of the fit to Table 1 (recorded empty on a model file).
+FIT_KEYS = ("engine_fit_max_rel_err_real", "engine_fit_max_rel_err_tr", "engine_fit_max_rel_err_e",
+            "engine_fit_median_rel_err_e", "engine_fit_max_rel_err_sfrb", "engine_fit_median_rel_err_sfflex",
+            "engine_fit_max_rel_err_sfflex", "engine_fit_damping_max_abs_err_pts_e",
+            "engine_fit_damping_max_abs_err_pts_sfflex", "engine_fit_global_local_split", "engine_fit_cost",
+            "engine_fit_seconds")
+
+#: Values of the engine's mode structure against Table 1 (recorded empty on a model file).
+STRUCTURE_KEYS = ("engine_rb_freqs_hz", "engine_rb_max_rel_err", "subframe_rb_freqs_hz",
+                  "subframe_flex_modes_in_200_1000_hz", "torque_rod_states", "torque_rod_axial_mode_hz",
+                  "static_equilibrium_residual")
+
+
+class Section:
+    """What one step of a notebook shows (text lines and Markdown tables, in order) and its data.
+
+    ``section[name]`` reads the data a later step needs; :meth:`show` prints the text and
+    displays the tables (as Markdown in a notebook, as plain text elsewhere).
+    """
+
+    def __init__(self, **data):
+        self.items = []
+        self.data = dict(data)
+
+    def text(self, line):
+        """Append a line of text."""
+        self.items.append(("text", str(line)))
+
+    def table(self, header, rows):
+        """Append a Markdown table with the column titles ``header`` and the row cells ``rows``."""
+        self.items.append(("markdown", markdown_table(header, rows)))
+
+    def __getitem__(self, name):
+        return self.data[name]
+
+    def __repr__(self):
+        return "\n".join(s for _, s in self.items)
+
+    def show(self):
+        """Print the text and display the tables in order; returns None."""
+        try:
+            from IPython.display import Markdown, display
+        except ImportError:                      # outside IPython: plain text
+            display, Markdown = print, str
+        for kind, s in self.items:
+            if kind == "text":
+                print(s)
+            else:
+                display(Markdown(s))
+        return None
+
+
+def markdown_table(header, rows):
+    """A Markdown table: ``header`` the column titles, ``rows`` sequences of cell strings."""
+    header = list(header)
+    for r in rows:
+        if len(r) != len(header):
+            raise ValueError(f"a table row has {len(r)} cells for {len(header)} columns: {r!r}")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def record_missing(vb, keys, source, note="engine model only"):
+    """Record each of ``keys`` as empty (a value that needs the engine, on a model file)."""
+    for key in keys:
+        vb.add(key, None, source=source, note=note)
+
+
+def _fmt(x, p=1):
+    return "" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{p}f}"
+
+
+def _sci(x):
+    return "" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.2e}"
+
+
+def parameter_status(params):
+    """How many leaves of the parameter file carry each status (the model-updating block aside).
+
+    A leaf is a dict with ``value``, ``unit`` and ``status``; returns ``{status: count}``.
+    """
+    counts = {}
+
+    def walk(t):
+        if isinstance(t, dict) and "value" in t and "unit" in t and "status" in t:
+            counts[t["status"]] = counts.get(t["status"], 0) + 1
+        elif isinstance(t, dict):
+            for v in t.values():
+                walk(v)
+
+    walk({k: v for k, v in params.items() if k != "model_updating"})
+    return counts
+
+
+def model_summary(subj, params, vb):
+    """Sec. 2's model sizes: the FE subframe, the flexible and rigid models (or the file's model).
+
+    Records ``n_states_full`` and ``n_states_rigid`` (the paper's 84 and 36 on the engine).
+    """
+    sec = Section()
+    if not subj.is_engine:
+        sec.text(subj.describe())
+        sec.text(f"passive stage: k = {subj.system.k:.4g} N/m, c = {subj.system.c:.4g} N s/m")
+        vb.add("n_states_full", subj.n_states, source="model file")
+        vb.add("n_states_rigid", None, source="model file", note="a model file has no rigid-subframe variant")
+        return sec
+    flex, rigid = subj.engine_model, subj.rigid_engine_model
+    fe = flex.basis.fe
+    sec.text(f"{parameter_status(params)} parameter leaves by status")
+    sec.text(f"subframe FE: {len(fe.nodes)} nodes, {fe.n_dof} DOFs, {len(fe.elem_nodes)} beam elements, "
+             f"mass {fe.mass():.1f} kg")
+    sec.text(f"flexible model: {flex.n_dof} DOFs, {flex.n_states} states; rigid: {rigid.n_dof} DOFs, "
+             f"{rigid.n_states} states")
+    vb.add("n_states_full", flex.n_states, paper=paper_number("n_states_full"), source="Sec. 2")
+    vb.add("n_states_rigid", rigid.n_states, paper=paper_number("n_states_rigid"), source="Sec. 4.2")
+    return sec
+
+
+def equilibrium_table(flex):
+    """The static equilibrium: Newton's convergence and, per progressive element, its deflection,
+    initial stiffness ``k0`` and tangent stiffness at the static point (Fig. 2)."""
+    eq = flex.equilibrium
+    sec = Section(equilibrium=eq)
+    sec.text(f"Newton: {eq.iterations} iterations, relative force residual {eq.residual:.2e}")
+    rows = []
+    for nm in ("RHS", "LHS", "B1"):
+        b = flex.assembly.bushings[nm]
+        rows.append([nm, ", ".join(f"{1e3 * d:.2f}" for d in eq.deflections[nm][:3]),
+                     ", ".join(f"{k / 1e3:.0f}" for k in b.k0[:3]),
+                     ", ".join(f"{k / 1e3:.0f}" for k in eq.tangent[nm][:3])])
+    sec.table(["element", "static deflection x, y, z (mm)", "k0 x, y, z (kN/m)", "tangent x, y, z (kN/m)"], rows)
+    sec.text(f"passive stage: k = {flex.system.k:.4g} N/m (tangent of B1 axially), c = {flex.system.c:.4g} N s/m")
+    return sec
+
+
+def mode_list(mf, system, f_max, max_rows=60):
+    """The eigenmodes of a model file, Table 1's columns without the engine's mode characters.
+
+    ``ours`` (the data) has one row per mode of the modal form ``mf``; the table lists those
+    up to ``f_max`` Hz, at most ``max_rows``.
+    """
+    a_r = mode_participation(mf, system.k, system.c)
+    ours = [{"id": r + 1, "f0_hz": mf.f_hz[r], "re_hz": p.real / (2 * np.pi), "im_hz": p.imag / (2 * np.pi),
+             "damping_pct": 100 * float(mf.zeta[r]), "participation": float(a_r[r]), "character": ""}
+            for r, p in enumerate(mf.poles)]
+    shown = [o for o in ours if o["f0_hz"] <= f_max][:max_rows]
+    sec = Section(ours=ours)
+    sec.table(["ID", "f0 (Hz)", "Re, Im (Hz)", "damping %", "a_r (1/kg)"],
+              [[o["id"], _fmt(o["f0_hz"]), f"{o['re_hz']:.1f}, ±{o['im_hz']:.1f}", _fmt(o["damping_pct"]),
+                _sci(o["participation"])] for o in shown])
+    sec.text(f"{len(ours)} modes, {len(shown)} listed (natural frequency up to {f_max:g} Hz, at most {max_rows})")
+    return sec
+
+
+def table1_comparison(flex, mf, params, vb, n_flex=24):
+    """Table 1 beside our modes, paired by group and frequency rank as the fit pairs them.
+
+    Data: ``ours`` (:func:`~avi_helpers.engine.classify.eigenmode_table`), ``paper`` (Table 1),
+    ``ev`` (the fit's :class:`~avi_helpers.engine.updating.Evaluation` at ``params``),
+    ``pair`` (our mode, as an index of ``mf``, paired with each Table 1 row) and ``sub`` (each
+    row's sub-group). Records the verdict ``table1_state_count``.
+    """
+    ours, paper = eigenmode_table(flex, mf), load_table1()
+    ev = evaluate(params)                        # the fit's comparison with Table 1 at these parameters
+    sec = Section(ours=ours, paper=paper, ev=ev)
+    if n_flex != 24:
+        sec.text(f"note: the fit and its pairing are those of the 84-state model (24 flexible modes); with n_flex = {n_flex} "
+                 "each Table 1 entry is set beside the nearest pole of this model")
+    to_mf = [int(np.argmin(np.abs(mf.poles - p))) for p in ev.poles]
+    pair = [to_mf[j] for j in ev.pairing]
+    _, sub = table_groups(paper)
+    sec.data.update(pair=pair, sub=sub)
+    rows = []
+    for i, p in enumerate(paper):
+        o = ours[pair[i]]
+        f_p = p["f0_hz"] if p["im_hz"] else abs(p["re_hz"])
+        rows.append([p["id"], p["character"], o["id"], o["character"], _fmt(f_p), _fmt(o["f0_hz"]),
+                     f"{100 * ev.rel_err[i]:+.1f}", _fmt(p["damping_pct"]) if p["im_hz"] else "(real)",
+                     _fmt(o["damping_pct"]), f"{ev.dzeta_pts[i]:+.1f}" if p["im_hz"] else "",
+                     _fmt(p["participation"]), _sci(o["participation"])])
+    sec.table(["T1 ID", "paper character", "our mode", "our character", "paper f0 (Hz)", "ours f0 (Hz)", "error %",
+               "paper eps %", "ours eps %", "diff. (points)", "paper factor ((kg m)^-1)", "ours a_r (1/kg)"], rows)
+    same = sum(p["character"].split(",")[0][:6] == ours[pair[i]]["character"].split(",")[0][:6]
+               for i, p in enumerate(paper))
+    sec.text(f"{same} of {len(paper)} pairs have the same first character (body and RB vs flexible); "
+             f"the rest are subframe modes whose RB/GF/LF label differs")
+    n_c, n_r = sum(1 for p in paper if p["im_hz"]), sum(1 for p in paper if not p["im_hz"])
+    vb.verdict("table1_state_count", "Table 1 lists the eigenmodes of the 84-state model (Sec. 2: 6 + 6 + 6 + 24 DOFs).",
+               "Sec. 2, Table 1", "confirmed",
+               f"Table 1 has {n_c} complex pairs and {n_r} real poles: {2 * n_c + n_r} states; 6 + 6 + 6 + 24 = 42 DOFs, 84 states")
+    return sec
+
+
+def table1_consistency(vb, paper=None):
+    """Table 1's own consistency: damping against the rounded Re, Im (eq. (48)), sorting, units.
+
+    Records the verdicts ``table1_damping_rounding``, ``table1_sorting``,
+    ``table1_real_pole_damping`` and ``table1_factor_unit``.
+    """
+    paper = load_table1() if paper is None else paper
+    cplx = [p for p in paper if p["im_hz"]]
+    eps_lo, eps_hi = [], []
+    for p in cplx:   # every Re, Im printed to 0.1 Hz: the damping each pair allows
+        re = np.abs(p["re_hz"]) + np.array([-0.05, 0.05])
+        im = p["im_hz"] + np.array([-0.05, 0.05])
+        e = [r / np.hypot(r, i) for r in re for i in im]
+        eps_lo.append(100 * min(e))
+        eps_hi.append(100 * max(e))
+    ok = [lo - 0.05 <= p["damping_pct"] <= hi + 0.05 for p, lo, hi in zip(cplx, eps_lo, eps_hi)]
+    m3 = next(i for i, p in enumerate(cplx) if p["id"] == 3)
+    im_sorted = all(a["im_hz"] <= b["im_hz"] for a, b in zip(paper, paper[1:]))
+    f0_mono = all(a["f0_hz"] <= b["f0_hz"] for a, b in zip(cplx, cplx[1:]))
+    real = [p for p in paper if not p["im_hz"]]
+    sec = Section(consistent=sum(ok), n_complex=len(cplx))
+    sec.text(f"damping implied by the rounded Re, Im: {sum(ok)} of {len(cplx)} complex rows consistent; "
+             f"mode 3: {eps_lo[m3]:.1f}-{eps_hi[m3]:.1f} % allowed, 6.0 % printed")
+    sec.text(f"rows sorted by Im: {im_sorted}; natural frequency f0 monotone: {f0_mono} (heavily damped modes make it jump)")
+    sec.text(f"real poles: {[(p['id'], p['re_hz'], p['damping_pct']) for p in real]} "
+             "- eq. (48): eps = -Re / |lambda| = 1 for a real pole, i.e. 100 %")
+    vb.verdict("table1_damping_rounding", "Table 1's damping ratios go with its Re and Im columns (eq. (48)).", "Table 1",
+               "confirmed" if all(ok) else "misprint",
+               f"{sum(ok)} of {len(cplx)} complex rows lie within the damping their Re, Im rounded to 0.1 Hz allow "
+               f"(mode 3: {eps_lo[m3]:.1f}-{eps_hi[m3]:.1f} %, printed 6.0 %)",
+               reading="" if all(ok) else "the rows outside the interval")
+    vb.verdict("table1_sorting", "Table 1 is sorted on the damped natural frequencies.", "Appendix A, Table 1",
+               "confirmed" if im_sorted else "misprint",
+               f"Im column non-decreasing: {im_sorted}; the f0 column is not monotone ({not f0_mono}), as sorting by Im gives for heavily damped modes",
+               reading="" if im_sorted else "rows out of order")
+    vb.verdict("table1_real_pole_damping", "The real poles 1-2 have damping 1.0 %.", "Table 1, rows 1-2", "misprint",
+               "eq. (48) gives eps = -Re(lambda)/|lambda| = 1 for a real pole, i.e. 100 %; every other row of the column is in per cent",
+               reading="eps = 1.0 (100 %), printed in the per-cent column as 1.0")
+    vb.verdict("table1_factor_unit", "The factor |x_r^T q / mu_r| has the unit (kg m)^-1.", "Table 1, last column", "confirmed",
+               "x_r in m, q dimensionless, mu_r = x_r^T M x_r in kg m^2: m / (kg m^2) = (kg m)^-1")
+    return sec
+
+
+def _fit_targets(st1):
+    """The fit's targets: (key, value, target text, met)."""
+    spec = [("engine_fit_max_rel_err_real", "TR-real", "max_rel_err", "each within 3 %", 0.03),
+            ("engine_fit_max_rel_err_tr", "TR", "max_rel_err", "each within 3 %", 0.03),
+            ("engine_fit_max_rel_err_e", "E", "max_rel_err", "each within 5 %", 0.05),
+            ("engine_fit_median_rel_err_e", "E", "median_rel_err", "median 2 % or less", 0.02),
+            ("engine_fit_max_rel_err_sfrb", "SF-RB", "max_rel_err", "each within 8 %", 0.08),
+            ("engine_fit_median_rel_err_sfflex", "SF-flex", "median_rel_err", "median within 4 %", 0.04),
+            ("engine_fit_max_rel_err_sfflex", "SF-flex", "max_rel_err", "max 12 %", 0.12),
+            ("engine_fit_damping_max_abs_err_pts_e", "E", "max_damping_err_pts", "each within 1 point", 1.0),
+            ("engine_fit_damping_max_abs_err_pts_sfflex", "SF-flex", "max_damping_err_pts", "each within 1 point", 1.0)]
+    return [(key, st1[g][stat], txt, st1[g][stat] <= lim) for key, g, stat, txt, lim in spec]
+
+
+def fit_summary(params, t1, vb):
+    """The model-updating fit: nominal start against the stored fit per Table 1 group, its
+    report, the global/local split of the flexible subframe modes and the fit's targets.
+
+    ``t1`` is the :func:`table1_comparison` section. Data: ``ev0`` (the nominal start),
+    ``st0``, ``st1`` (group statistics, nominal and fitted), ``report`` (the stored fit report).
+    Records the values of :data:`FIT_KEYS`.
+    """
+    ev, ours, paper, pair, sub = (t1[k] for k in ("ev", "ours", "paper", "pair", "sub"))
+    fitp = fit_parameters(params)
+    ev0 = evaluate(params, fitp, [fp.nominal for fp in fitp])     # the nominal start
+    st0, st1 = group_statistics(ev0), group_statistics(ev)
+    rep = load_fit_report()
+    sec = Section(ev0=ev0, st0=st0, st1=st1, report=rep)
+    pct = lambda x: "-" if x is None else f"{100 * x:.1f}"
+    pts = lambda x: "-" if x is None else f"{x:.1f}"
+    sec.table(["group (Table 1)", "modes", "freq. error median / max %, nominal", "fitted", "too high, nominal / fitted",
+               "damping error median / max (points), nominal", "fitted"],
+              [[g, b["n"], f"{pct(a['median_rel_err'])} / {pct(a['max_rel_err'])}",
+                f"{pct(b['median_rel_err'])} / {pct(b['max_rel_err'])}", f"{a['n_high']} / {b['n_high']}",
+                f"{pts(a['median_damping_err_pts'])} / {pts(a['max_damping_err_pts'])}",
+                f"{pts(b['median_damping_err_pts'])} / {pts(b['max_damping_err_pts'])}"]
+               for g, a, b in ((g, st0[g], st1[g]) for g in st1)])
+    sec.text(f"cost 0.5|r|^2: nominal {ev0.cost:.4g}, fitted {ev.cost:.4g} (stored fit report: {rep['cost']:.4g}); "
+             f"{rep['nfev']} cost evaluations, {rep['njev']} Jacobians, {rep['seconds']:.0f} s; exit: {rep['message']}")
+    for st in rep.get("starts", []):
+        sec.text(f"  start {st['name']!r} {st['changes'] or ''}: cost {st['cost_start']:.4g} -> {st['cost']:.4g} ({st['seconds']:.0f} s)")
+    ids = sorted({i for c in rep["pairing_changes"] for i in c["table_ids"]})
+    sec.text(f"pairing changes during the fit: {len(rep['pairing_changes'])}"
+             + (f" (Table 1 ids involved: {ids})" if rep["pairing_changes"] else ""))
+    sec.text(f"parameters at a bound: {rep['at_bounds'] or 'none'}")
+    sec.text("cost by part of the residual: "
+             + str({k: f"{0.5 * float(ev.residual[s_] @ ev.residual[s_]):.3e}" for k, s_ in ev.parts.items()}))
+    flex_rows = [i for i, s in enumerate(sub) if s == "SF-flex"]
+    n_gf = sum(ours[pair[i]]["character"].startswith("(SF;GF)") for i in flex_rows)
+    n_lf = sum(ours[pair[i]]["character"].startswith("(SF;LF)") for i in flex_rows)
+    n_gf0 = sum(ev0.characters[ev0.pairing[i]].startswith("(SF;GF)") for i in flex_rows)
+    n_lf0 = sum(ev0.characters[ev0.pairing[i]].startswith("(SF;LF)") for i in flex_rows)
+    p_gf = sum(paper[i]["character"].startswith("(SF;GF)") for i in flex_rows)
+    sec.text(f"global/local split of the modes paired with Table 1's 24 flexible subframe modes: nominal {n_gf0}/{n_lf0}, "
+             f"fitted {n_gf}/{n_lf}, Table 1 {p_gf}/{len(flex_rows) - p_gf}")
+    rows = []
+    for key, v, txt, met in _fit_targets(st1):
+        vb.add(key, v, unit="-" if "pts" not in key else "points", source="Table 1",
+               note=f"target: {txt}; {'met' if met else 'not met'}")
+        rows.append([key, f"{v:.3g}", txt, "yes" if met else "no"])
+    sec.table(["key", "ours", "target", "met"], rows)
+    vb.add("engine_fit_global_local_split", f"{n_gf}/{n_lf}", paper=f"{p_gf}/{len(flex_rows) - p_gf}", source="Table 1",
+           note=f"GF/LF of the modes paired with Table 1's flexible subframe modes; nominal start {n_gf0}/{n_lf0}")
+    vb.add("engine_fit_cost", ev.cost, source="model updating", note=f"0.5 |r|^2; nominal start {ev0.cost:.4g}")
+    vb.add("engine_fit_seconds", rep["seconds"], unit="s", source="model updating",
+           note="wall time of the stored fit from the nominal start (make calibrate)")
+    return sec
+
+
+def plausibility(params, flex, vb):
+    """The fitted values against typical passenger-car data: B2's axial stiffness with the
+    rod's mass, the mounts' viscous loss factor ``w c / k`` and the subframe bushings' ratios.
+
+    Records ``b2_axial_stiffness``, ``mount_loss_factor_100hz_max`` and ``sf_bushing_kz_over_kx``.
+    """
+    pv, eqm = plain(params), flex.equilibrium
+    b2k, m_rod = pv["bushings"]["B2"]["k"][0], pv["torque_rod"]["mass"]
+    sec = Section()
+    sec.text(f"B2 axial stiffness {b2k:.3g} N/m with a {m_rod:.2f} kg rod: sqrt(k/m)/2pi = {np.sqrt(b2k / m_rod) / 2 / np.pi:.0f} Hz "
+             f"(Table 1 mode 41: 1420.7 Hz); rubber rod-end bushings are typically 1e6-1e7 N/m axially")
+    eta = {}
+    for nm in ("RHS", "LHS"):
+        kt, c_ = eqm.tangent[nm][:3], np.asarray(pv["bushings"][nm]["c"][:3])
+        eta[nm] = {f: 2 * np.pi * f * c_ / kt for f in (5.0, 10.0, 100.0)}
+        sec.text(f"{nm} mount viscous loss factor w c / k (x, y, z): " + "; ".join(
+            f"{f:g} Hz {np.round(v, 2).tolist()}" for f, v in eta[nm].items()))
+    kb = np.asarray(pv["bushings"]["B3"]["k"][:3])
+    sec.text(f"subframe bushings k x, y, z = {np.round(kb / 1e6, 2).tolist()} MN/m: "
+             f"z / x = {kb[2] / kb[0]:.2f}, z / y = {kb[2] / kb[1]:.2f}")
+    eta100 = max(float(v[100.0].max()) for v in eta.values())
+    eta_lo = max(float(v[10.0].max()) for v in eta.values())
+    vb.add("b2_axial_stiffness", b2k, unit="N/m", source="model updating", note=f"rod mass {m_rod:.3g} kg")
+    vb.add("mount_loss_factor_100hz_max", eta100, source="model updating", note=f"viscous; at 10 Hz: {eta_lo:.2f}; rubber 0.1-0.3")
+    vb.add("sf_bushing_kz_over_kx", float(kb[2] / kb[0]), source="model updating")
+    return sec
+
+
+def damping_share_table(flex, mf, t1, n_modes=15):
+    """Where the damping of the lowest modes comes from (each damper's share of zeta), and the
+    engine modes whose passive-stage share alone exceeds Table 1's total damping of the partner."""
+    paper, sub, pair = t1["paper"], t1["sub"], t1["pair"]
+    sh = damping_shares(flex, n_modes)
+    names = list(sh[0]["shares"])
+    sec = Section(shares=sh)
+    sec.table(["f0 (Hz)", "zeta %"] + names,
+              [[f"{d['f_hz']:.1f}", f"{100 * d['zeta']:.2f}"] + [f"{100 * d['shares'][n]:.2f}" for n in names] for d in sh])
+    e_modes = [i for i, s in enumerate(sub) if s == "E"]
+    sec.text(f"Table 1's engine-mode damping (%): {[paper[i]['damping_pct'] for i in e_modes]}"
+             f"; ours: {[round(100 * float(mf.zeta[pair[i]]), 2) for i in e_modes]}")
+    b1 = [100 * sh[k]["shares"][flex.assembly.actuator] for k in range(len(e_modes))]   # undamped engine modes, in frequency order
+    over = [paper[i]["id"] for i, s_ in zip(e_modes, b1) if s_ > paper[i]["damping_pct"]]
+    sec.text(f"passive stage's share alone above Table 1's total damping of the partner: Table 1 modes {over or 'none'} "
+             f"(shares {np.round(b1, 2).tolist()} %)")
+    return sec
+
+
+def structure_targets(t1, equilibrium, vb):
+    """Our mode structure beside Table 1's: engine and subframe rigid-body modes, flexible
+    subframe modes, the torque-rod's states and its dominant axial mode near 1.4 kHz.
+
+    Data: ``f_eng`` (our engine RB frequencies), ``tr_states``, ``tr_dom`` (our dominant rod
+    mode) and ``largest`` (its factor is the largest of all). Records the values of
+    :data:`STRUCTURE_KEYS` and the verdict ``table1_mode41_largest_factor``.
+    """
+    ours, paper = t1["ours"], t1["paper"]
+    S_o, S_p = structure_counts(ours), structure_counts(paper)
+    f_eng, f_eng_paper = np.array(S_o["engine_rb"]), np.array(S_p["engine_rb"])
+    rel = f_eng / f_eng_paper - 1 if f_eng.size == f_eng_paper.size else np.array([np.inf])
+    vb.add("engine_rb_freqs_hz", f_eng.round(3), paper=f_eng_paper.tolist(), unit="Hz",
+           source="Table 1, modes 3-8", note="fitted model")
+    vb.add("engine_rb_max_rel_err", float(np.abs(rel).max()), paper=None, source="Table 1, modes 3-8",
+           note="sorted engine modes against Table 1's 3-8")
+    tr = [r for r in ours if r["character"].startswith("(TR;")]
+    tr_khz = [r for r in tr if 1000 <= r["f0_hz"] <= 2000]
+    tr_dom = max(tr_khz, key=lambda r: r["participation"]) if tr_khz else None
+    sec = Section(f_eng=f_eng, tr_states=S_o["tr_states"], tr_dom=tr_dom)
+    sec.text(f"engine RB modes (Hz): {f_eng.round(2)}  paper: {f_eng_paper}  rel. err: {rel.round(3)}")
+    sec.text(f"subframe RB modes (Hz): {np.round(S_o['sf_rb'], 1)}  paper: {S_p['sf_rb']}")
+    sec.text(f"subframe flexible modes: {len(S_o['sf_flex'])} in {min(S_o['sf_flex']):.0f}-{max(S_o['sf_flex']):.0f} Hz "
+             f"(paper {len(S_p['sf_flex'])} in {min(S_p['sf_flex']):.0f}-{max(S_p['sf_flex']):.0f} Hz)")
+    sec.text(f"torque-rod modes (Hz): {[round(float(r['f0_hz']), 1) for r in tr]} states: {S_o['tr_states']}")
+    vb.add("subframe_rb_freqs_hz", np.round(S_o["sf_rb"], 2), paper=S_p["sf_rb"], unit="Hz", source="Table 1, modes 10-15")
+    vb.add("subframe_flex_modes_in_200_1000_hz", sum(200 < f_ < 1000 for f_ in S_o["sf_flex"]),
+           paper=sum(200 < f_ < 1000 for f_ in S_p["sf_flex"]), source="Table 1")
+    vb.add("torque_rod_states", S_o["tr_states"], paper=S_p["tr_states"], source="Table 1")
+    if tr_dom is None:
+        sec.text("no torque-rod mode between 1 and 2 kHz")
+        vb.add("torque_rod_axial_mode_hz", None, paper=paper[40]["f0_hz"], unit="Hz", source="Table 1, mode 41",
+               note="no torque-rod mode between 1 and 2 kHz")
+        largest = False
+    else:
+        sec.text(f"dominant torque-rod mode: {tr_dom['f0_hz']:.1f} Hz, a_r = {tr_dom['participation']:.3e} 1/kg "
+                 f"(paper mode 41: 1420.7 Hz, the largest factor of Table 1)")
+        vb.add("torque_rod_axial_mode_hz", float(tr_dom["f0_hz"]), paper=paper[40]["f0_hz"], unit="Hz",
+               source="Table 1, mode 41")
+        largest = tr_dom["participation"] == max(r["participation"] for r in ours if not np.isnan(r["participation"]))
+    vb.add("static_equilibrium_residual", equilibrium.residual, source="Newton solution", note="relative force residual")
+    found = (f"our {tr_dom['f0_hz']:.1f} Hz rod mode has a_r = {tr_dom['participation']:.3e} 1/kg, "
+             f"{'the largest' if largest else 'not the largest'} of our modes") if tr_dom else \
+        "our model has no torque-rod mode between 1 and 2 kHz"
+    vb.verdict("table1_mode41_largest_factor", "The torque-rod mode 41 (1420.7 Hz) has the largest factor |x^T q / mu| of Table 1.",
+               "Table 1", "confirmed" if largest else "differs on our model", found)
+    sec.data["largest"] = largest
+    return sec
+
+
+def force_tends_to_one(f, H1, vb, much_smaller, engine=True):
+    """Fig. 3's claim: the total-force transfer function ``H_1`` tends to 1 above 10-20 Hz.
+
+    Data: ``median`` (median ``|H_1|`` over 20-1000 Hz). Records the verdict
+    ``fig3_force_tends_to_one`` on the engine.
+    """
+    sel = (f >= 20) & (f <= 1000)
+    med = float(np.median(np.abs(H1[sel])))
+    sec = Section(median=med)
+    top = np.abs(db(H1[f >= 20])).max()
+    sec.text(f"median |H_1| over 20-1000 Hz: {med:.3f};  max |20 log10 |H_1|| above 20 Hz: {top:.1f} dB")
+    if engine:
+        vb.verdict("fig3_force_tends_to_one", "The transfer function to total force tends to 1 above 10-20 Hz.", "Sec. 2, Fig. 3",
+                   "confirmed" if abs(med - 1) < 1 / much_smaller else "differs on our model",
+                   f"on our fitted model the median |H_1| over 20-1000 Hz is {med:.3f}")
+    return sec
+
+
+FLEX_KEYS = ("flex_rel_diff_force_max", "flex_rel_diff_accel_max")
+
+
+def flex_vs_rigid(rigid, f, H1f, H2f, band, vb, much_smaller):
+    """Fig. 4's claim: subframe flexibility is far more visible in the acceleration than in the
+    total force, measured as the largest relative flexible-vs-rigid difference over ``band``.
+
+    Data: ``H1r``, ``H2r`` (the rigid subframe's responses on ``f``), ``force``, ``accel``
+    (the two differences). Records :data:`FLEX_KEYS`, ``flex_rel_diff_ratio`` and the verdict
+    ``fig4_flexibility_visible_in_accel``.
+    """
+    H1r, H2r = frf(rigid.system, f, "force"), frf(rigid.system, f, "accel")
+    dF, fF = max_rel_diff(H1f, H1r, f, band)
+    dA, fA = max_rel_diff(H2f, H2r, f, band)
+    sec = Section(H1r=H1r, H2r=H2r, force=dF, accel=dA)
+    vb.add("flex_rel_diff_force_max", dF, source="Fig. 4",
+           note=f"max over {band[0]:.0f}-{band[1]:.0f} Hz of |H_flex - H_rigid|/|H_flex|, at {fF:.0f} Hz")
+    vb.add("flex_rel_diff_accel_max", dA, source="Fig. 4", note=f"same for acceleration, at {fA:.0f} Hz")
+    vb.add("flex_rel_diff_ratio", dA / dF, source="Fig. 4",
+           note=f"acceleration / force; 'far more visible' read as >= much_smaller = {much_smaller:g}")
+    sec.text(f"largest relative flexible-vs-rigid difference over {band[0]:.0f}-{band[1]:.0f} Hz: "
+             f"force {dF:.3f} (at {fF:.0f} Hz), acceleration {dA:.2f} (at {fA:.0f} Hz); ratio {dA / dF:.1f}")
+    for fac in sorted({5.0, 10.0, 20.0, much_smaller}):
+        sec.text(f"  'far more visible' read as a factor {fac:g}: {'holds' if dA >= fac * dF else 'fails'}")
+    vb.verdict("fig4_flexibility_visible_in_accel",
+               "Subframe flexibility is far more visible in the acceleration than in the total-force transfer function.",
+               "Sec. 2, Figs. 3-4", "confirmed" if dA >= much_smaller * dF else "differs on our model",
+               f"on our fitted model the largest relative flexible-vs-rigid difference is {dA:.2f} for acceleration and "
+               f"{dF:.3f} for force (ratio {dA / dF:.1f}, read against much_smaller = {much_smaller:g})")
+    return sec
+
+
+def flex_rigid_sweep_table(params, flex, mf, ys, dampings, band, much_smaller, n_freq=1500):
+    """Fig. 4's measure with B1 moved across the rear cross member (``ys``, m) and the passive
+    stage's damping set to each of ``dampings`` (N s/m); nothing is refitted.
+
+    Data: ``ratio`` (acceleration / force difference, one row per position).
+    """
+    fd = mf.f_damped_hz
+    f_sw = freq_grid(band[0], band[1], n_freq, refine=fd[(fd > band[0]) & (fd < band[1])], refine_n=40)
+    sec = Section()
+    sec.text(f"passive stage loss factor w c / k: {2 * np.pi * 5 * flex.system.c / flex.system.k:.3f} at 5 Hz, "
+             f"{2 * np.pi * 100 * flex.system.c / flex.system.k:.2f} at 100 Hz")
+    sw = flex_rigid_sweep(params, ys, dampings, f_sw, band)
+    ratio = sw["accel"] / sw["force"]
+    sec.table(["B1 at y (m)"] + [f"c = {c:.0f} N s/m: force, accel, ratio" for c in dampings],
+              [[f"{y:+.2f}"] + [f"{sw['force'][i, j]:.3f}, {sw['accel'][i, j]:.2f}, {ratio[i, j]:.1f}"
+                                for j in range(len(dampings))] for i, y in enumerate(ys)])
+    sec.text(f"acceleration/force ratio over the sweep: {ratio.min():.1f} to {ratio.max():.1f}; "
+             f"at least much_smaller = {much_smaller:g} in {np.sum(ratio >= much_smaller)} of {ratio.size} cases")
+    sec.data["ratio"] = ratio
+    return sec
+
+
+def fe_convergence(params, flex, n_flex, band, vb, n_freq=3000):
+    """The Craig-Bampton model with ``n_flex`` flexible modes against the complete FE subframe,
+    and a variant whose last flexible mode is replaced by the actuator's residual attachment mode.
+
+    Data: ``force``, ``accel`` (largest relative errors over ``band``), ``median_accel`` and
+    ``median_accel_attachment`` (median acceleration errors of the two variants). Records
+    ``conv_force_max_rel_err``, ``conv_accel_max_rel_err`` and ``conv_first_truncated_mode_hz``.
+    """
+    ref = build_engine_model(params, "flexible", n_flex=None, method="exact")
+    f_c = freq_grid(band[0], band[1], n_freq)
+    Hr_F, Hr_A = frf(ref.system, f_c, "force"), frf(ref.system, f_c, "accel")
+    H_A = frf(flex.system, f_c, "accel")
+    cF, fcF = max_rel_diff(Hr_F, frf(flex.system, f_c, "force"), f_c, band)
+    cA, fcA = max_rel_diff(Hr_A, H_A, f_c, band)
+    att = build_engine_model(params, "flexible", n_flex=n_flex, residual="actuator")
+    H_A_att = frf(att.system, f_c, "accel")
+    aF, _ = max_rel_diff(Hr_F, frf(att.system, f_c, "force"), f_c, band)
+    aA, faA = max_rel_diff(Hr_A, H_A_att, f_c, band)
+    medA = np.median(np.abs(H_A - Hr_A) / np.abs(Hr_A))
+    medA_att = np.median(np.abs(H_A_att - Hr_A) / np.abs(Hr_A))
+    cA800, fcA800 = max_rel_diff(Hr_A, H_A, f_c, (band[0], 800.0))
+    sec = Section(force=cF, accel=cA, median_accel=medA, median_accel_attachment=medA_att)
+    n_s, n_m = flex.n_states, n_flex
+    sec.text(f"reference: {ref.n_dof} DOFs ({ref.n_states} states)")
+    sec.text(f"{n_s} states, Craig-Bampton {n_m} modes: force {cF:.4f} (at {fcF:.0f} Hz), accel {cA:.3f} (at {fcA:.0f} Hz), "
+             f"median accel {medA:.4f}")
+    sec.text(f"{n_s} states, Craig-Bampton {n_m} modes, acceleration over {band[0]:.0f}-800 Hz only: {cA800:.3f} (at {fcA800:.0f} Hz)")
+    sec.text(f"{n_s} states, {n_m - 1} modes + attachment:  force {aF:.4f}, accel {aA:.3f} (at {faA:.0f} Hz), "
+             f"median accel {medA_att:.4f}")
+    f_trunc = ref.basis.omega_flex[n_flex] / (2 * np.pi) if ref.basis.omega_flex.size > n_flex else np.nan
+    sec.text(f"largest acceleration error at {fcA:.0f} Hz; band edge {band[1]:.0f} Hz; first truncated flexible mode of the "
+             f"free subframe (mode {n_flex + 1}) at {f_trunc:.1f} Hz")
+    vb.add("conv_force_max_rel_err", cF, source="convergence check", note=f"84 vs {ref.n_states} states, {band[0]:.0f}-{band[1]:.0f} Hz")
+    vb.add("conv_accel_max_rel_err", cA, source="convergence check",
+           note=f"at {fcA:.0f} Hz; with a residual attachment mode instead of mode 24: {aA:.3f}")
+    vb.add("conv_first_truncated_mode_hz", f_trunc, unit="Hz", source="convergence check",
+           note="free subframe's first flexible mode not kept")
+    return sec
