@@ -1,0 +1,226 @@
+"""The engine notebook's report steps and figures (avi_helpers.engine.report, .dominance, .figures).
+
+The steps are checked against independent computations: the fail bands against a
+point-by-point scan, Table 1's consistency verdicts against tables made inconsistent on
+purpose, the Sec. 3.4 numbers of a small chain against its direct frequency response, and
+the figures' legends against the axes they must not cover.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from avi_helpers.engine import dominance, load_table1, report  # noqa: E402
+from avi_helpers.engine import figures as figs  # noqa: E402
+from avi_helpers.engine.updating import table_groups  # noqa: E402
+from avi_helpers.paths import REPO_ROOT  # noqa: E402
+from avi_helpers.plotting import use_style  # noqa: E402
+from avi_helpers.realization import ModalForm, frequency_response, zeros  # noqa: E402
+from avi_helpers.subject import load_subject  # noqa: E402
+from avi_helpers.values import ValueBook  # noqa: E402
+
+
+def _scan_bands(f, mask):
+    """Fail intervals by walking the grid point by point (an independent implementation)."""
+    out, start = [], None
+    for i, ok in enumerate(mask):
+        if not ok and start is None:
+            start = i
+        if start is not None and (ok or i == len(mask) - 1):
+            end = i - 1 if ok else i
+            out.append(f"{f[start]:.4g}-{f[end]:.4g}")
+            start = None
+    return out or ["none"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fail_bands_match_a_point_by_point_scan(seed):
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(1, 3000, 200)
+    mask = rng.random(200) < [0.3, 0.6, 0.9, 0.97, 1.0, 0.0][seed]
+    assert dominance.fail_bands(f, mask) == _scan_bands(f, mask)
+
+
+def test_fail_bands_refuses_mismatched_shapes():
+    with pytest.raises(ValueError, match="shape"):
+        dominance.fail_bands(np.arange(5.0), np.ones(4, bool))
+
+
+def test_markdown_table_and_section_order(capsys):
+    with pytest.raises(ValueError, match="2 cells for 3 columns"):
+        report.markdown_table(["a", "b", "c"], [["1", "2"]])
+    sec = report.Section(x=3)
+    sec.text("first")
+    sec.table(["a", "b"], [[1, 2]])
+    sec.text("last")
+    assert sec["x"] == 3
+    assert sec.show() is None
+    out = capsys.readouterr().out
+    assert out.index("first") < out.index("last")
+
+
+def _table_copy():
+    return [dict(p) for p in load_table1()]
+
+
+def test_table1_consistency_confirms_the_printed_table_and_sees_a_changed_row():
+    vb = ValueBook("t", compare=True)
+    sec = report.table1_consistency(vb)
+    assert sec["consistent"] == sec["n_complex"] == sum(1 for p in load_table1() if p["im_hz"])
+    assert vb.verdicts["table1_damping_rounding"]["status"] == "confirmed"
+    assert vb.verdicts["table1_sorting"]["status"] == "confirmed"
+    # one damping ratio off by a point: the rounding check must catch that row
+    bad = _table_copy()
+    i = next(k for k, p in enumerate(bad) if p["im_hz"] and p["im_hz"] > 100)   # rounding allows << 1 point there
+    bad[i]["damping_pct"] += 1.0
+    vb2 = ValueBook("t", compare=True)
+    sec2 = report.table1_consistency(vb2, paper=bad)
+    assert sec2["consistent"] == sec["consistent"] - 1
+    assert vb2.verdicts["table1_damping_rounding"]["status"] == "misprint"
+    # two rows swapped: no longer sorted on Im
+    swapped = _table_copy()
+    j = next(k for k in range(len(swapped) - 1) if swapped[k]["im_hz"] < swapped[k + 1]["im_hz"])
+    swapped[j], swapped[j + 1] = swapped[j + 1], swapped[j]
+    vb3 = ValueBook("t", compare=True)
+    report.table1_consistency(vb3, paper=swapped)
+    assert vb3.verdicts["table1_sorting"]["status"] == "misprint"
+
+
+def test_parameter_status_counts_leaves_outside_model_updating():
+    tree = {"a": {"value": 1, "unit": "m", "status": "assumed"},
+            "b": {"c": {"value": 2, "unit": "kg", "status": "fitted"}, "d": {"value": 3, "unit": "kg", "status": "fitted"}},
+            "model_updating": {"e": {"value": 4, "unit": "-", "status": "assumed"}}}
+    assert report.parameter_status(tree) == {"assumed": 1, "fitted": 2}
+
+
+def test_record_missing_and_force_verdict():
+    vb = ValueBook("t", compare=True)
+    report.record_missing(vb, report.FLEX_KEYS, source="Fig. 4")
+    assert all(vb.values[k]["reproduced"] is None for k in report.FLEX_KEYS)
+    f = np.geomspace(1, 3000, 400)
+    sec = report.force_tends_to_one(f, np.full(f.shape, 1.05 + 0j), vb, much_smaller=10.0)
+    assert sec["median"] == pytest.approx(1.05)
+    assert vb.verdicts["fig3_force_tends_to_one"]["status"] == "confirmed"
+    vb2 = ValueBook("t", compare=True)
+    report.force_tends_to_one(f, np.full(f.shape, 2.0 + 0j), vb2, much_smaller=10.0)
+    assert vb2.verdicts["fig3_force_tends_to_one"]["status"] == "differs on our model"
+
+
+@pytest.fixture(scope="module")
+def chain():
+    subj = load_subject(REPO_ROOT / "data" / "examples" / "chain_3dof.npz")
+    G = subj.plants["force_flex"]
+    mf = ModalForm(G)
+    f = np.geomspace(0.5, 500, 3000)
+    return subj, G, mf, f, 2 * np.pi * f
+
+
+def test_sec34_steps_on_a_small_chain_agree_with_its_direct_response(chain):
+    subj, G, mf, f, w = chain
+    vb = ValueBook("t", compare=False)
+    dom = dominance.dominant_set(mf, w, n_reduced=4, n_candidates=10, vb=vb, tag="chain")
+    # the modal sum over every mode is the plant's own response minus its feedthrough, eq. (8)
+    H1 = frequency_response(G, w)
+    assert np.max(np.abs(dom["H1D"] - (H1 - 1.0))) < 1e-8 * np.max(np.abs(H1))
+    assert np.allclose(dom["HS1"] + dom["HS2"], dom["H1D"])
+    s34 = dominance.sec34_numbers(mf, G, dom, w, vb, much_smaller=10.0, engine=False)
+    mt, br = s34["modal"], s34["balanced"]
+    assert 0.9 * mt.error <= s34["grid_modal"] <= mt.error * (1 + 1e-6)
+    assert 0.9 * br["error"] <= s34["grid_balanced"] <= br["error"] * (1 + 1e-6)
+    assert mt.error <= mt.bound * (1 + 1e-9) and br["error"] <= br["bound"] * (1 + 1e-9)
+    dominance.truncation_condition_bands(f, dom, 10.0, vb, engine=False)
+    dominance.sec34_text_readings(f, H1, dom, vb, engine=False)
+    assert vb.verdicts == {} and all(v["paper"] is None for v in vb.values.values())
+    assert vb.values["n_reduced_used"]["reproduced"] == dom["n_red"] == 4
+
+
+def test_pole_zero_study_counts_against_the_distances(chain):
+    subj, G, mf, f, w = chain
+    vb = ValueBook("t", compare=False)
+    ours = report.mode_list(mf, subj.system, 1e4)["ours"]
+    pz = dominance.pole_zero_study(G, subj.plants["accel_flex"], mf, ours, 10.0, vb, engine=False,
+                                   f_lo=1.0, f_hi=1000.0)
+    poles = pz["poles"]
+    assert poles.size == np.sum(mf.poles.imag > 2 * np.pi)      # every complex mode above 1 Hz
+    assert vb.values["fig10_cancelled_force"]["reproduced"] == int(np.sum(pz["dist_force"] < 0.1))
+    # the distances are those to the nearest zero, in units of |Re p|, computed here from the zeros
+    z = zeros(G)
+    d = np.array([np.min(np.abs(z - p)) / abs(p.real) for p in poles]) if z.size else np.full(poles.size, np.inf)
+    assert np.allclose(np.sort(pz["dist_force"]), np.sort(d), rtol=1e-6)
+
+
+def _legend_outside_or_in_corner(fig):
+    fig.canvas.draw()
+    for ax in fig.axes:
+        leg = ax.get_legend()
+        if leg is None:
+            continue
+        lb = leg.get_window_extent()
+        ab = ax.get_window_extent()
+        below = lb.y1 <= ab.y0 + 1
+        if not below:   # inside: it must not cover any plotted point or line segment (display coordinates)
+            for line in ax.get_lines():
+                xy = np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float)
+                xy = ax.transData.transform(xy[np.all(np.isfinite(xy), axis=1)])
+                if line.get_linestyle() not in ("None", "", " ") and len(xy) > 1:
+                    t = np.linspace(0, 1, 25)[:, None, None]
+                    xy = (xy[:-1] + t * (xy[1:] - xy[:-1])).reshape(-1, 2)
+                inside = (xy[:, 0] > lb.x0) & (xy[:, 0] < lb.x1) & (xy[:, 1] > lb.y0) & (xy[:, 1] < lb.y1)
+                assert not np.any(inside), f"legend covers {line.get_label()!r}"
+
+
+def test_bode_figures_keep_their_legends_off_the_curves_and_label_in_math():
+    use_style()
+    f = np.geomspace(1, 3000, 500)
+    h = 1 / (1 - (f / 80) ** 2 + 0.1j * f / 80)
+    made = [figs.open_loop(f, 1 + h, h * f, "x"), figs.flex_minus_rigid(f, h, 2 * h),
+            figs.dominant_modes(f, h, h / 2, h / 3, "x"), figs.modal_vs_balanced(f, h, h / 2, h / 3, 8, "x"),
+            figs.subframe_rb_directions(f, np.vstack([h, h / 2, h / 4]), [0, 1, 2], ["a", "b", "c"]),
+            figs.poles_zeros(np.array([-50 + 2000j]), np.array([-49 + 2001j]), np.array([-30 + 2500j])),
+            figs.mount_static_curves(SimpleNamespace(k0=[2.5e5, 1.2e5, 1.0e5], dc=[0.008, 0.01, 0.01]),
+                                     [0.002, -0.001, -0.008])]
+    for fig in made:
+        _legend_outside_or_in_corner(fig)
+        ax = fig.axes[0]
+        texts = [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()] + [t.get_text() for t in ax.get_legend().get_texts()]
+        for t in texts:   # subscripts only inside math ($...$), never a literal underscore
+            assert t.count("$") % 2 == 0 and all("_" not in part for part in t.split("$")[0::2]), t
+        plt.close(fig)
+
+
+def test_the_legend_check_sees_a_covered_curve():
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1], label="diagonal")
+    ax.legend(loc="center")
+    with pytest.raises(AssertionError, match="covers"):
+        _legend_outside_or_in_corner(fig)
+    plt.close(fig)
+
+
+def test_table1_fit_figure_gives_each_group_its_own_colour():
+    use_style()
+    paper = load_table1()
+
+    class Ev:
+        rel_err = np.zeros(len(paper))
+        dzeta_pts = np.zeros(len(paper))
+
+    _, sub = table_groups(paper)
+    groups = list(dict.fromkeys(sub))
+    fig = figs.table1_fit(paper, Ev, Ev, sub, groups)
+    ax1, ax2 = fig.axes
+    colours = {}
+    for line in ax1.get_lines():
+        if line.get_label() in groups:
+            colours[line.get_label()] = matplotlib.colors.to_hex(line.get_color())
+    assert set(colours) == set(groups) and len(set(colours.values())) == len(groups)
+    assert fig.get_size_inches()[0] == pytest.approx(plt.rcParams["figure.figsize"][0])   # a single panel's width
+    _legend_outside_or_in_corner(fig)
+    plt.close(fig)
+    with pytest.raises(ValueError, match="distinct colours"):
+        figs.table1_fit(paper, Ev, Ev, sub, [f"g{i}" for i in range(len(figs.GROUP_COLORS) + 1)])
