@@ -282,8 +282,11 @@ def pole_zero_study(G_force, G_accel, mf, ours, much_smaller, vb, engine=True, f
         r = int(np.argmin(np.abs(mf.poles - p)))
         rows.append([f"{p.imag / 2 / np.pi:.1f}", f"{-100 * p.real / abs(p):.1f}", ours[r]["character"] or "-",
                      f"{b1:.2e}", f"{b2:.2e}"])
-    sec.table(["pole Im/2π (Hz)", "damping %", "character", "force: distance / decay rate",
-               "acceleration: distance / decay rate"], rows)
+    if rows:
+        sec.table(["pole Im/2π (Hz)", "damping %", "character", "force: distance / decay rate",
+                   "acceleration: distance / decay rate"], rows)
+    else:
+        sec.text(f"no complex pole with Im/2π in {f_lo:g}-{f_hi:g} Hz")
     if pF.size:
         sec.text(f"poles: {pF.size}; distance to the nearest zero in units of |Re p|: force max {bF.max():.2e}, "
                  f"median {np.median(bF):.2e}; acceleration max {bA.max():.2e}, median {np.median(bA):.2e}")
