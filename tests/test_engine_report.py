@@ -224,3 +224,41 @@ def test_table1_fit_figure_gives_each_group_its_own_colour():
     plt.close(fig)
     with pytest.raises(ValueError, match="distinct colours"):
         figs.table1_fit(paper, Ev, Ev, sub, [f"g{i}" for i in range(len(figs.GROUP_COLORS) + 1)])
+
+
+@pytest.fixture(scope="module")
+def engine_t1():
+    from avi_helpers.engine import load_parameters
+    params = load_parameters()
+    subj = load_subject(None, params=params)
+    mf = ModalForm(subj.plants["force_flex"])
+    vb = ValueBook("t", compare=True)
+    return params, subj, mf, vb, report.table1_comparison(subj.engine_model, mf, params, vb)
+
+
+def test_table1_pairing_gives_every_row_its_own_mode_of_the_same_body(engine_t1):
+    params, subj, mf, vb, t1 = engine_t1
+    paper, ours, pair = t1["paper"], t1["ours"], t1["pair"]
+    assert len(pair) == len(paper) == 43 and len(set(pair)) == len(pair)
+    body = lambda ch: ch.strip("(").split(";")[0]
+    # the pairing is by group (real poles, E, TR, SF): a complex row's partner is of the same body
+    for i, p in enumerate(paper):
+        if p["im_hz"]:
+            assert body(ours[pair[i]]["character"]) == body(p["character"]), (p["id"], ours[pair[i]]["character"])
+    # every frequency error in the table is the paired mode's own, computed here from its pole
+    for i, p in enumerate(paper):
+        f_p = p["f0_hz"] if p["im_hz"] else abs(p["re_hz"])
+        f_o = abs(mf.poles[pair[i]]) / (2 * np.pi) if p["im_hz"] else abs(mf.poles[pair[i]].real) / (2 * np.pi)
+        assert t1["ev"].rel_err[i] == pytest.approx(f_o / f_p - 1, rel=1e-6, abs=1e-9)
+
+
+def test_fit_targets_are_met_exactly_when_the_value_is_within_its_limit(engine_t1):
+    params, subj, mf, vb, t1 = engine_t1
+    fit = report.fit_summary(params, t1, vb)
+    limits = {"3 %": 0.03, "5 %": 0.05, "2 %": 0.02, "8 %": 0.08, "4 %": 0.04, "12 %": 0.12, "1 point": 1.0}
+    for key in report.FIT_KEYS[:9]:
+        v = vb.values[key]
+        lim = next(x for t, x in limits.items() if t in v["note"])
+        assert v["note"].endswith("not met") == (v["reproduced"] > lim), key
+    assert vb.values["engine_fit_cost"]["reproduced"] == pytest.approx(t1["ev"].cost)
+    assert set(fit["st1"]) == set(t1["sub"])
