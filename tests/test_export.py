@@ -1,0 +1,317 @@
+"""Tests of avi_helpers.export: discretisation, second-order sections, the verified discrete loop,
+the files and the loader, on a small lightly damped plant with a verified H-infinity design."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.linalg as sla
+import scipy.signal as sig
+
+from avi_helpers import design as d
+from avi_helpers import export as xp
+from avi_helpers.lti import freqresp, matrices, state_space
+from avi_helpers.robustness import closed_loop
+
+from reference import modal_plant
+
+BAND = (30.0, 200.0)
+FP = math.sqrt(BAND[0] * BAND[1])
+
+
+@pytest.fixture(scope="module")
+def plant():
+    """G = 1 + lightly damped modes at 4-9 Hz and 80 Hz (the shape of the paper's G)."""
+    return modal_plant([4.1, 7.4, 9.1, 80.0], [0.06, 0.026, 0.014, 0.08], [0.6, 0.3, 0.2, 0.05])
+
+
+@pytest.fixture(scope="module")
+def controller(plant):
+    W1 = d.band_weight(30, 200, 0.3, 10, 0.3, order=2)
+    W2 = d.band_weight(10, 400, 20, 0.5, 20, order=2)
+    V = d.v_weight(d.lowest_modes(plant, 2), zeta_factor=2.0)
+    P = d.generalized_plant(plant, W1, W2, V)
+    return d.reduce_controller(d.synthesize(P).F, 10, P).F
+
+
+def _k(fs, fp):
+    return 2 * np.pi * fp / math.tan(np.pi * fp / fs)
+
+
+# ----------------------------------------------------------------------------- discretisation
+
+@pytest.mark.parametrize("fs", [1000.0, 5000.0, 40000.0])
+def test_tustin_is_the_prewarped_bilinear_map(controller, fs):
+    Fd = xp.tustin(controller, fs, FP)
+    assert Fd.dt == pytest.approx(1 / fs, rel=1e-15)
+    f = np.geomspace(1.0, 0.45 * fs, 300)
+    # F_d(e^{i w T}) = F(i k tan(w T / 2)), evaluated independently in continuous time
+    w_warp = _k(fs, FP) * np.tan(np.pi * f / fs)
+    np.testing.assert_allclose(xp.discrete_freqresp(Fd, f), freqresp(controller, w_warp), rtol=1e-8)
+    hp = xp.discrete_freqresp(Fd, np.array([FP]))[0]
+    assert abs(hp - freqresp(controller, np.array([2 * np.pi * FP]))[0]) < 1e-10 * abs(hp)
+
+
+def test_tustin_agrees_with_scipy_bilinear(controller):
+    fs = 8000.0
+    k = _k(fs, FP)
+    # scipy's bilinear map is s = (2/dt)(z - 1)/(z + 1): with dt = 2/k it is the prewarped one
+    Ad, Bd, Cd, Dd, _ = sig.cont2discrete(matrices(controller), 2.0 / k, method="bilinear")
+    ref = xp._discrete_ss(Ad, Bd, Cd, Dd, 1 / fs)
+    f = np.geomspace(1, 3900, 200)
+    np.testing.assert_allclose(xp.discrete_freqresp(xp.tustin(controller, fs, FP), f),
+                               xp.discrete_freqresp(ref, f), rtol=1e-9)
+
+
+def test_tustin_keeps_stability_and_maps_poles(controller):
+    fs = 3000.0
+    Fd = xp.tustin(controller, fs, FP)
+    pc = np.linalg.eigvals(np.asarray(controller.A))
+    pd = np.linalg.eigvals(np.asarray(Fd.A))
+    k = _k(fs, FP)
+    for p in pc:
+        assert np.min(np.abs(pd - (k + p) / (k - p))) < 1e-8
+    assert (np.abs(pd) < 1).all() == (pc.real < 0).all()
+
+
+def test_zoh_is_step_invariant(plant):
+    fs = 2000.0
+    T = 1 / fs
+    Gd = xp.zoh(plant, fs)
+    A, B, C, D = matrices(plant)
+    n_steps = 40
+    # continuous step response at the samples, closed form y(t) = C A^-1 (e^{At} - I) B + D
+    y_c = np.array([(C @ np.linalg.solve(A, (sla.expm(A * k * T) - np.eye(A.shape[0])) @ B) + D)[0, 0]
+                    for k in range(n_steps)])
+    _, y_d = sig.dstep((np.asarray(Gd.A), np.asarray(Gd.B), np.asarray(Gd.C), np.asarray(Gd.D), T),
+                       n=n_steps)
+    np.testing.assert_allclose(y_d[0][:, 0], y_c, rtol=1e-9, atol=1e-12)
+
+
+def test_zoh_delay_is_a_pure_shift(plant):
+    fs = 2000.0
+    f = np.geomspace(1, 990, 100)
+    h0 = xp.discrete_freqresp(xp.zoh(plant, fs), f)
+    h2 = xp.discrete_freqresp(xp.zoh(plant, fs, delay_samples=2), f)
+    np.testing.assert_allclose(h2, h0 * np.exp(-2j * 2 * np.pi * f / fs), rtol=1e-10)
+
+
+def test_tustin_zpk_of_a_first_order_lead():
+    # F = 3 (s + 2) / (s + 50): pole and zero map to (k + a)/(k - a); the gain follows
+    F = state_space([[-50.0]], [[1.0]], [[3 * (2.0 - 50.0)]], [[3.0]])
+    fs, fp = 1000.0, 20.0
+    k = _k(fs, fp)
+    z, p, g = xp.tustin_zpk(F, fs, fp)
+    assert z == pytest.approx([(k - 2) / (k + 2)], rel=1e-9)
+    assert p == pytest.approx([(k - 50) / (k + 50)], rel=1e-12)
+    assert g == pytest.approx(3 * (k + 2) / (k + 50), rel=1e-9)
+
+
+def test_tustin_zpk_puts_infinite_zeros_at_minus_one():
+    F = state_space([[0.0, 1.0], [-400.0, -4.0]], [[0.0], [1.0]], [[400.0, 0.0]], [[0.0]])
+    z, p, g = xp.tustin_zpk(F, 2000.0, 50.0)
+    assert np.allclose(z, -1.0)
+    assert z.size == 2
+
+
+# ------------------------------------------------------------------------------ the discrete loop
+
+def test_discrete_loop_sensitivity_matches_its_parts(plant, controller):
+    fs = 4000.0
+    Gd, Fd = xp.zoh(plant, fs), xp.tustin(controller, fs, FP)
+    loop = xp.discrete_closed_loop(Gd, Fd)
+    f = np.geomspace(1, 1990, 300)
+    s_parts = 1 / (1 + xp.discrete_freqresp(Gd, f) * xp.discrete_freqresp(Fd, f))
+    np.testing.assert_allclose(xp.discrete_freqresp(loop.S, f), s_parts, rtol=1e-8)
+    assert loop.poles.size == plant.nstates + controller.nstates
+
+
+def test_discrete_poles_approach_the_continuous_ones(plant, controller):
+    # at a high sample rate the slow closed-loop poles are those of the continuous loop, e^{pT}
+    fs = 100000.0
+    loop = xp.discrete_closed_loop(xp.zoh(plant, fs), xp.tustin(controller, fs, FP))
+    pc = closed_loop(plant, controller).poles
+    pc = pc[np.abs(pc) < 2 * np.pi * 100]
+    s_d = np.log(loop.poles.astype(complex)) * fs
+    for p in pc:
+        assert np.min(np.abs(s_d - p)) < 1e-2 * abs(p)
+
+
+def test_discrete_hinf_norm_of_a_resonance():
+    # H(z) = 1 / (1 - 2 r cos(t) z^-1 + r^2 z^-2): peak near the pole angle, checked on a fine grid
+    r, t, fs = 0.9995, 0.01, 1000.0
+    Fd = xp._discrete_ss([[2 * r * np.cos(t), -r * r], [1.0, 0.0]], [[1.0], [0.0]],
+                         [[2 * r * np.cos(t), -r * r]], [[1.0]], 1 / fs)
+    val, f = xp.discrete_hinf_norm(Fd)
+    f_pole = t * fs / (2 * np.pi)
+    fg = np.concatenate([np.linspace(0, fs / 2, 20001), np.linspace(f_pole - 0.5, f_pole + 0.5, 200001)])
+    _, h = sig.freqz([1.0], [1.0, -2 * r * np.cos(t), r * r], worN=2 * np.pi * fg / fs)
+    assert val == pytest.approx(np.abs(h).max(), rel=1e-8)
+    assert f == pytest.approx(fg[np.argmax(np.abs(h))], abs=1e-4)
+    with pytest.raises(ValueError, match="not stable"):
+        xp.discrete_hinf_norm(xp._discrete_ss([[1.01]], [[1.0]], [[1.0]], [[0.0]], 1e-3))
+
+
+# ----------------------------------------------------------------------------------- sections
+
+def test_sos_cascade_reproduces_the_state_space_in_time(controller):
+    fs = 5000.0
+    sos, err = xp.controller_sos(controller, fs, FP, BAND)
+    assert err < 1e-6
+    Fd = xp.tustin(controller, fs, FP)
+    x = np.zeros(4000)
+    x[0] = 1.0
+    _, y_ss, _ = sig.dlsim((*matrices(Fd), 1 / fs), x)
+    y_sos = sig.sosfilt(sos, x)
+    assert np.max(np.abs(y_sos - y_ss[:, 0])) < 1e-8 * np.max(np.abs(y_ss))
+
+
+def test_sos_layout(controller):
+    sos, _ = xp.controller_sos(controller, 5000.0, FP, BAND)
+    assert sos.shape == (math.ceil(controller.nstates / 2), 6)
+    assert np.all(sos[:, 3] == 1.0)
+    assert np.all(sos[1:, 0] == 1.0)                      # the gain sits in the first row
+    radius = [np.abs(np.roots(r[3:])).max() for r in sos]
+    assert radius[-1] == pytest.approx(max(radius))       # poles closest to the unit circle last
+    # the cascade converted back to a state space has the same response
+    f = np.geomspace(1, 2400, 200)
+    np.testing.assert_allclose(xp.discrete_freqresp(xp.sos_to_state_space(sos, 1 / 5000.0), f),
+                               xp.discrete_freqresp(xp.tustin(controller, 5000.0, FP), f), rtol=1e-7)
+
+
+def test_unstable_controller_is_exported():
+    # F = 4/(s - 1) is unstable but stabilises G = 5/(s + 2): 1 + G F = 0 at s^2 + s + 18 = 0
+    G = state_space([[-2.0]], [[1.0]], [[5.0]], [[0.0]])
+    F = state_space([[1.0]], [[1.0]], [[4.0]], [[0.0]])
+    dc = xp.discretise_controller(F, G, 1000.0, 5.0, (1.0, 20.0))
+    assert np.abs(np.linalg.eigvals(np.asarray(dc.Fd.A))).max() > 1
+    assert dc.report["pole_radius_max"] < 1
+    assert dc.report["sos_error"] < 1e-6
+
+
+def test_quantised_sections():
+    sos = np.array([[0.123456789, 0.2, 0.3, 1.0, -1.99, 0.990025]])
+    q = xp.quantise_sos(sos, 12)
+    assert np.all(q[:, [0, 1, 2, 4, 5]] * 2 ** 12 == np.round(q[:, [0, 1, 2, 4, 5]] * 2 ** 12))
+    assert np.abs(q - sos).max() <= 2.0 ** -13
+    with pytest.raises(ValueError, match="frac_bits"):
+        xp.quantise_sos(sos, 0)
+
+
+# ------------------------------------------------------------------ verification and report
+
+def test_report_numbers(plant, controller):
+    fs = 10000.0
+    dc = xp.discretise_controller(controller, plant, fs, FP, BAND)
+    r = dc.report
+    assert r["prewarp_error"] < 1e-10
+    # independent recomputation of the in-band |S| of both loops on the same grid
+    f = np.geomspace(*BAND, r["n_band_points"])
+    s_c = 1 / (1 + freqresp(plant, 2 * np.pi * f) * freqresp(controller, 2 * np.pi * f))
+    Gd = xp.zoh(plant, fs)
+    s_d = 1 / (1 + xp.discrete_freqresp(Gd, f) * xp.discrete_freqresp(dc.Fd, f))
+    assert r["s_band_max_db_continuous"] == pytest.approx(20 * np.log10(np.abs(s_c).max()), abs=1e-9)
+    assert r["s_band_max_db_discrete"] == pytest.approx(20 * np.log10(np.abs(s_d).max()), abs=1e-9)
+    # the peak of |S| by norm is attained where it says, and no point of a dense grid exceeds it
+    fg = np.geomspace(0.1, fs / 2 * 0.999, 50000)
+    s_dg = 1 / (1 + xp.discrete_freqresp(Gd, fg) * xp.discrete_freqresp(dc.Fd, fg))
+    assert 20 * np.log10(np.abs(s_dg).max()) <= r["s_peak_db_discrete"] + 1e-9
+    s_at = xp.discrete_freqresp(xp.discrete_closed_loop(Gd, dc.Fd).S, np.array([r["s_peak_hz_discrete"]]))
+    assert 20 * np.log10(np.abs(s_at[0])) == pytest.approx(r["s_peak_db_discrete"], abs=1e-7)
+    assert r["pole_radius_max"] < np.exp(-1e-3 / fs)
+    # Tustin's band error shrinks with the sample rate (warping ~ (w T)^2)
+    r4 = xp.discretise_controller(controller, plant, 2500.0, FP, BAND).report
+    assert r4["band_max_rel_error"] > r["band_max_rel_error"]
+    fx = r["fixed_point"]
+    assert fx["frac_bits"] == [15, 23, 31]
+    assert fx["band_max_rel_error"][2] < fx["band_max_rel_error"][0]
+    assert fx["loop_stable"][2]
+
+
+def test_a_long_delay_is_refused(plant, controller):
+    with pytest.raises(xp.UnstableDiscreteLoop, match="not stable"):
+        xp.discretise_controller(controller, plant, 450.0, FP, BAND, delay_samples=3)
+
+
+# ------------------------------------------------------------------------ files and loader
+
+def test_export_and_load_round_trip(plant, controller, tmp_path):
+    fs = 8000.0
+    e = xp.export_controller(controller, plant, tmp_path / "ctrl", "F10", fs, FP, BAND,
+                             input_name="total force", output_name="actuator force",
+                             description="test design")
+    assert e.paths["npz"].is_file() and e.paths["mat"].is_file()
+    back = xp.load_controller(e.paths["npz"])
+    for a, b in zip(matrices(back.F), matrices(controller)):
+        np.testing.assert_array_equal(a, b)
+    assert back.Fd.dt == pytest.approx(1 / fs, rel=1e-15)
+    f = np.geomspace(1, 3999, 100)
+    np.testing.assert_allclose(xp.discrete_freqresp(back.Fd, f),
+                               xp.discrete_freqresp(xp.tustin(controller, fs, FP), f), rtol=1e-12)
+    np.testing.assert_array_equal(back.sos, e.sos)
+    assert back.meta["input"] == {"name": "total force", "unit": "N"}
+    assert back.meta["convention"] == xp.CONVENTION
+    assert back.meta["sample_rate_hz"] == fs and back.meta["prewarp_hz"] == pytest.approx(FP)
+    assert back.meta["verification"] == json.loads(json.dumps(e.meta["verification"]))
+    m = scipy.io.loadmat(e.paths["mat"])
+    np.testing.assert_array_equal(m["Ad"], matrices(e.Fd)[0])
+    np.testing.assert_array_equal(m["sos"], e.sos)
+    assert float(m["dt"][0, 0]) == 1 / fs
+    assert json.loads(str(m["meta_json"][0]))["output"]["name"] == "actuator force"
+    assert str(m["meta"]["convention"][0, 0][0]) == xp.CONVENTION
+    with np.load(e.paths["npz"], allow_pickle=False) as z:       # readable without pickle
+        assert set(z.files) == set(xp._NPZ_KEYS)
+
+
+def test_loader_errors(tmp_path):
+    with pytest.raises(ValueError, match=".npz"):
+        xp.load_controller(tmp_path / "F.mat")
+    with pytest.raises(ValueError, match="no controller file"):
+        xp.load_controller(tmp_path / "missing.npz")
+    np.savez(tmp_path / "partial.npz", A=np.zeros((1, 1)))
+    with pytest.raises(ValueError, match="lacks the arrays"):
+        xp.load_controller(tmp_path / "partial.npz")
+    np.savez(tmp_path / "pickled.npz", A=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(ValueError, match="not a controller file"):
+        xp.load_controller(tmp_path / "pickled.npz")
+
+
+# ------------------------------------------------------------------------------- bad input
+
+def _mimo():
+    return state_space(-np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(F="mimo"), "SISO"),
+    (dict(F="nan"), "NaN"),
+    (dict(G="mimo"), "SISO"),
+    (dict(sample_rate_hz=300.0), "below twice"),
+    (dict(sample_rate_hz=float("nan")), "sample_rate_hz"),
+    (dict(sample_rate_hz=-1000.0), "sample_rate_hz"),
+    (dict(prewarp_hz=600.0, sample_rate_hz=1000.0), "Nyquist"),
+    (dict(prewarp_hz=0.0), "prewarp_hz"),
+    (dict(prewarp_hz=float("nan")), "prewarp_hz"),
+    (dict(band_hz=(200.0, 30.0)), "band_hz"),
+    (dict(band_hz=(30.0, float("nan"))), "band_hz"),
+    (dict(f_max_hz=5000.0), "below twice"),
+    (dict(delay_samples=-1), "delay_samples"),
+    (dict(margin=-1.0), "margin"),
+    (dict(F="destabilising"), "does not stabilise"),
+])
+def test_bad_input(plant, controller, kw, match):
+    F = {"mimo": _mimo(), "nan": state_space([[np.nan]], [[1.0]], [[1.0]], [[0.0]]),
+         "destabilising": state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-0.6]]),
+         None: controller}[kw.pop("F", None)]
+    G = _mimo() if kw.pop("G", None) == "mimo" else plant
+    args = dict(sample_rate_hz=5000.0, prewarp_hz=FP, band_hz=BAND) | kw
+    with pytest.raises(ValueError, match=match):
+        xp.discretise_controller(F, G, **args)
+
+
+@pytest.mark.parametrize("name", ["", "a/b", "../x", ".hidden", 3])
+def test_bad_file_name(plant, controller, tmp_path, name):
+    with pytest.raises(ValueError, match="name"):
+        xp.export_controller(controller, plant, tmp_path, name, 5000.0, FP, BAND)
