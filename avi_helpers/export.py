@@ -66,8 +66,8 @@ from .robustness import closed_loop, sensitivities
 __all__ = ["tustin", "tustin_zpk", "zoh", "discrete_freqresp", "discrete_hinf_norm",
            "DiscreteLoop", "discrete_closed_loop", "sos_to_state_space", "controller_sos",
            "quantise_sos", "fixed_point_check", "DiscreteController", "ExportedController",
-           "UnstableDiscreteLoop", "discretise_controller", "export_controller", "load_controller",
-           "SOS_COLUMNS", "CONVENTION"]
+           "UnstableDiscreteLoop", "InaccurateSections", "discretise_controller",
+           "export_controller", "load_controller", "summary_table", "SOS_COLUMNS", "CONVENTION"]
 
 #: The column meaning of the ``sos`` array (one row per section).
 SOS_COLUMNS = ("b0", "b1", "b2", "a0", "a1", "a2")
@@ -79,6 +79,12 @@ class UnstableDiscreteLoop(ValueError):
     """The sampled loop is not stable with the required margin (the sample rate is too low for
     the controller, or the computation delay too long): a property of the choice of rate, not
     a malformed argument."""
+
+
+class InaccurateSections(RuntimeError):
+    """The second-order sections do not reproduce the discrete state space to the tolerance
+    (poles crowded next to ``z = 1`` at a very high sample rate, where double precision no
+    longer places them)."""
 
 
 _NPZ_KEYS = ("A", "B", "C", "D", "Ad", "Bd", "Cd", "Dd", "dt", "sos", "sample_rate_hz",
@@ -483,8 +489,8 @@ def controller_sos(F, sample_rate_hz, prewarp_hz, band_hz=None, rtol=1e-6):
 
     Raises
     ------
-    RuntimeError
-        If ``error > rtol``.
+    InaccurateSections
+        (a ``RuntimeError``) If ``error > rtol``.
     """
     fs, fp = _rates(sample_rate_hz, prewarp_hz)
     band = _band(band_hz) if band_hz is not None else (fp / 10, fp)
@@ -501,7 +507,7 @@ def controller_sos(F, sample_rate_hz, prewarp_hz, band_hz=None, rtol=1e-6):
     floor = 1e-6 * np.abs(h).max()
     err = float(np.max(np.abs(hs - h) / np.maximum(np.abs(h), floor)))
     if not err <= rtol:
-        raise RuntimeError(f"the second-order sections differ from the discrete state space by "
+        raise InaccurateSections(f"the second-order sections differ from the discrete state space by "
                            f"{err:.3g} (relative) on the unit circle, above rtol = {rtol:g}")
     return sos, err
 
@@ -574,8 +580,8 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
         With ``report`` holding ``prewarp_error`` (relative, at ``prewarp_hz``),
         ``band_max_rel_error`` / ``band_max_db_error`` / ``band_max_phase_error_deg`` of
         ``Fd`` against ``F`` over the band, ``sos_error``, the discrete loop's
-        ``pole_radius_max`` and ``decay_rate`` (1/s), ``s_band_max_db_discrete`` and
-        ``s_band_max_db_continuous`` (same grid), ``s_peak_db_discrete`` / ``_continuous``
+        ``pole_radius_max`` and ``decay_rate_per_s`` (None for a loop without states),
+        ``s_band_max_db_discrete`` and ``s_band_max_db_continuous`` (same grid), ``s_peak_db_discrete`` / ``_continuous``
         (H-infinity norms of S, :func:`discrete_hinf_norm`) and their frequencies
         ``s_peak_hz_*``, ``decay_rate_continuous_per_s`` of the continuous loop, and
         ``fixed_point`` (:func:`fixed_point_check`).
@@ -587,8 +593,10 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
     UnstableDiscreteLoop
         (a ``ValueError``) If the discrete loop, with the controller or with its SOS cascade,
         is not stable with the margin.
+    InaccurateSections
+        (a ``RuntimeError``) If the SOS cascade misses ``Fd`` by more than ``sos_rtol``.
     RuntimeError
-        If a numerical check fails (the prewarp match or the SOS cascade).
+        If the discrete controller misses the continuous one at the prewarp frequency.
     """
     F = as_siso(F, "F")
     G = as_siso(G, "G")
@@ -627,15 +635,23 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
     loop = discrete_closed_loop(Gd, Fd)
     r_ok = np.exp(-margin / fs)
     if not loop.radius < r_ok:
-        raise UnstableDiscreteLoop(f"the discrete closed loop (ZOH plant, {delay_samples} samples delay, "
-                         f"Tustin controller at {fs:g} Hz) is not stable with the margin: largest "
-                         f"pole modulus {loop.radius:.9f}, limit exp(-margin T) = {r_ok:.9f}; "
-                         "raise the sample rate or redesign for the delay")
+        # the loop gain at the Nyquist frequency says whether a higher rate can help at all
+        ln = abs(complex(discrete_freqresp(Gd, np.array([fs / 2]))[0]
+                         * discrete_freqresp(Fd, np.array([fs / 2]))[0]))
+        hint = (f"the loop gain at the Nyquist frequency is {ln:.3g} > 1, where the delay turns the "
+                "phase, so a higher sample rate cannot be expected to help: the controller must roll "
+                "off (or be designed with the delay)"
+                if ln > 1 and delay_samples else "raise the sample rate or redesign for the delay")
+        raise UnstableDiscreteLoop(f"the discrete closed loop (ZOH plant, {delay_samples} sample(s) "
+                                   f"of delay, Tustin controller at {fs:g} Hz) is not stable with "
+                                   f"the margin: largest pole modulus {loop.radius:.9f}, limit "
+                                   f"exp(-margin T) = {r_ok:.9f}; {hint}")
     sos, sos_err = controller_sos(F, fs, fp, (lo, hi), rtol=sos_rtol)
     loop_sos = discrete_closed_loop(Gd, sos_to_state_space(sos, 1.0 / fs))
     if not loop_sos.radius < r_ok:
-        raise UnstableDiscreteLoop(f"the closed loop with the SOS cascade is not stable with the margin: "
-                         f"largest pole modulus {loop_sos.radius:.9f} (limit {r_ok:.9f})")
+        raise UnstableDiscreteLoop(f"the closed loop with the SOS cascade is not stable with the "
+                                   f"margin: largest pole modulus {loop_sos.radius:.9f} "
+                                   f"(limit {r_ok:.9f})")
 
     s_d = discrete_freqresp(loop.S, f)
     s_c = sensitivities(G, F, 2 * np.pi * f)[0]
@@ -649,8 +665,9 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
         "band_max_rel_error": float(rel.max()), "band_max_db_error": float(dbe.max()),
         "band_max_phase_error_deg": float(phe.max()),
         "sos_error": sos_err, "sos_rtol": float(sos_rtol), "n_sections": int(sos.shape[0]),
-        "pole_radius_max": loop.radius, "decay_rate_per_s": loop.decay_rate,
-        "decay_rate_continuous_per_s": float(-cl_c.poles.real.max()),
+        "pole_radius_max": loop.radius,
+        "decay_rate_per_s": loop.decay_rate if loop.poles.size else None,
+        "decay_rate_continuous_per_s": float(-cl_c.poles.real.max()) if cl_c.poles.size else None,
         "pole_radius_max_sos": loop_sos.radius,
         "controller_pole_radius_max": float(np.abs(np.linalg.eigvals(np.asarray(Fd.A))).max())
         if Fd.nstates else 0.0,
@@ -663,8 +680,6 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
         "fixed_point": fixed_point_check(sos, Gd, (lo, hi), frac_bits),
     }
     return DiscreteController(F=F, Fd=Fd, sos=sos, Gd=Gd, report=report)
-
-
 
 
 @dataclass
@@ -829,7 +844,8 @@ def load_controller(path):
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
     except ValueError as e:
-        raise ValueError(f"{path.name} is not a controller file written by export_controller: {e}") from None
+        raise ValueError(f"{path.name} is not a controller file written by export_controller: "
+                         f"{e}") from None
     missing = [k for k in _NPZ_KEYS if k not in data]
     if missing:
         raise ValueError(f"{path.name} lacks the arrays {missing}")
@@ -850,3 +866,34 @@ def load_controller(path):
         raise ValueError(f"{path.name}: the discrete controller is not SISO")
     return ExportedController(F=F, Fd=Fd, sos=_check_sos(data["sos"]), meta=meta,
                               paths={"npz": path})
+
+
+def _fmt(x):
+    return "–" if x is None else f"{x:.2f}"
+
+
+def summary_table(exported):
+    """A markdown table of the verification numbers of ``{label: ExportedController}``: the
+    discrete controller's worst error against the continuous one over the band (dB and
+    degrees), the SOS check, the slowest closed-loop pole, the worst in-band ``|S|`` of the
+    discrete and of the continuous loop, and the loop with the rounded sections."""
+    if not exported:
+        return "No controller was written."
+    bits = None
+    rows = []
+    for label, e in exported.items():
+        r = e.meta["verification"]
+        fx = r["fixed_point"]
+        bits = bits or fx["frac_bits"]
+        rows.append(f"| `{label}` | {e.F.nstates} | {r['band_max_db_error']:.3f} / "
+                    f"{r['band_max_phase_error_deg']:.2f} | {r['sos_error']:.1e} | "
+                    f"{r['pole_radius_max']:.6f} ({_fmt(r['decay_rate_per_s'])}) | "
+                    f"{r['s_band_max_db_discrete']:.2f} / {r['s_band_max_db_continuous']:.2f} | "
+                    + " / ".join("stable" if ok else "**unstable**" for ok in fx["loop_stable"]) + " |")
+    lo, hi = next(iter(exported.values())).meta["verification"]["band_hz"]
+    head = (f"| file | states | \\|F_d/F\\| error over {lo:g}–{hi:g} Hz: dB / ° | "
+            "SOS against state space | largest closed-loop \\|z\\| (decay, 1/s) | "
+            "worst \\|S\\| in band: discrete / continuous (dB) | "
+            f"loop with the SOS rounded to {' / '.join(str(b) for b in bits or [])} fractional bits |\n"
+            "|---|---|---|---|---|---|---|\n")
+    return head + "\n".join(rows)

@@ -231,8 +231,33 @@ def test_report_numbers(plant, controller):
 
 
 def test_a_long_delay_is_refused(plant, controller):
-    with pytest.raises(xp.UnstableDiscreteLoop, match="not stable"):
+    with pytest.raises(xp.UnstableDiscreteLoop, match="raise the sample rate"):
         xp.discretise_controller(controller, plant, 450.0, FP, BAND, delay_samples=3)
+
+
+def test_a_delay_with_loop_gain_above_one_is_refused_at_any_rate():
+    # G = 1, F = 3: stable without delay (1 + 3 = 4); with one sample 1 + 3 z^-1 has its root at -3
+    G = state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
+    F = state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[3.0]])
+    assert xp.discretise_controller(F, G, 1000.0, 10.0, (1.0, 100.0)).report["pole_radius_max"] == 0.0
+    for fs in (1e3, 1e5):
+        with pytest.raises(xp.UnstableDiscreteLoop, match="cannot be expected to help") as ex:
+            xp.discretise_controller(F, G, fs, 10.0, (1.0, 100.0), delay_samples=1)
+        assert "3.000000000" in str(ex.value)
+
+
+def test_section_check_can_fail(plant, controller):
+    with pytest.raises(xp.InaccurateSections, match="rtol"):
+        xp.controller_sos(controller, 5000.0, FP, BAND, rtol=1e-16)
+
+
+def test_summary_table(plant, controller, tmp_path):
+    e = xp.export_controller(controller, plant, tmp_path, "F", 5000.0, FP, BAND)
+    t = xp.summary_table({"F": e})
+    lines = t.splitlines()
+    assert len(lines) == 3 and lines[2].startswith("| `F` | 10 |")
+    assert f"{e.meta['verification']['s_band_max_db_discrete']:.2f}" in lines[2]
+    assert xp.summary_table({}) == "No controller was written."
 
 
 # ------------------------------------------------------------------------ files and loader
