@@ -280,7 +280,8 @@ def discrete_freqresp(sys, f_hz):
     """Complex response of a discrete SISO system at ``z = e^{i 2 pi f dt}`` (``f_hz`` in Hz).
 
     Evaluated by slycot ``tb05ad`` (python-control's ``horner``), one Hessenberg solve per
-    frequency.
+    frequency; above 64 states from one eigendecomposition of ``A`` (a modal sum) when its
+    eigenvectors are well conditioned (condition number up to 1e8).
     """
     if not isinstance(sys, control.StateSpace) or not sys.isdtime(strict=True) \
             or sys.dt is True:
@@ -294,10 +295,29 @@ def discrete_freqresp(sys, f_hz):
     zz = np.exp(2j * np.pi * f.ravel() * sys.dt)
     if sys.nstates == 0:
         return np.full(f.shape, float(np.asarray(sys.D)[0, 0]), dtype=complex)
+    if sys.nstates > 64 and zz.size > 16:
+        h = _eig_response(*matrices(sys), zz)
+        if h is not None:
+            return h.reshape(f.shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         h = sys.horner(zz)
     return np.asarray(h)[0, 0].reshape(f.shape)
+
+
+def _eig_response(A, B, C, D, zz, max_cond=1e8):
+    """``C (z I - A)^-1 B + D`` from one eigendecomposition (a loop with a large structural
+    model: a Hessenberg solve per frequency is O(n^3) each), or None when the eigenvectors are
+    too ill-conditioned for it (nearly defective ``A``); the caller then solves per frequency."""
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > max_cond:
+        return None
+    cb = (C @ V)[0] * np.linalg.solve(V, B)[:, 0]
+    out = np.empty(zz.size, complex)
+    for i in range(0, zz.size, 256):          # blocks bound the memory to 256 x n
+        z = zz[i:i + 256]
+        out[i:i + 256] = (cb[None, :] / (z[:, None] - lam[None, :])).sum(axis=1)
+    return out + D[0, 0]
 
 
 def discrete_hinf_norm(sys, tol=1e-10):
@@ -612,7 +632,8 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
         margin = _positive("margin", margin)
     if isinstance(n_freq, bool) or not isinstance(n_freq, (int, np.integer)) or n_freq < 2:
         raise ValueError(f"n_freq must be an integer >= 2, got {n_freq!r}")
-    if not closed_loop(G, F).stable:
+    cl_c = closed_loop(G, F)
+    if not cl_c.stable:
         raise ValueError("F does not stabilise G in continuous time: nothing to discretise")
 
     Fd = tustin(F, fs, fp)
@@ -656,7 +677,6 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
     s_d = discrete_freqresp(loop.S, f)
     s_c = sensitivities(G, F, 2 * np.pi * f)[0]
     peak_d, f_peak_d = discrete_hinf_norm(loop.S)
-    cl_c = closed_loop(G, F)
     peak_c, w_peak_c = hinf_norm(cl_c.S, return_freq=True)
     report = {
         "sample_rate_hz": fs, "prewarp_hz": fp, "band_hz": [lo, hi], "f_max_hz": fmax,

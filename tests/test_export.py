@@ -340,3 +340,15 @@ def test_bad_input(plant, controller, kw, match):
 def test_bad_file_name(plant, controller, tmp_path, name):
     with pytest.raises(ValueError, match="name"):
         xp.export_controller(controller, plant, tmp_path, name, 5000.0, FP, BAND)
+
+
+def test_large_discrete_response_by_eigendecomposition(plant, controller):
+    # a 100-mode plant: the modal sum above 64 states against the Hessenberg solve per frequency
+    rng = np.random.default_rng(3)
+    G = modal_plant(np.sort(rng.uniform(3, 2000, 100)), rng.uniform(0.005, 0.05, 100),
+                    rng.uniform(0.01, 0.3, 100))
+    Gd = xp.zoh(G, 10000.0)
+    f = np.geomspace(1, 4999, 300)
+    h_eig = xp.discrete_freqresp(Gd, f)
+    h_ref = np.asarray(Gd.horner(np.exp(2j * np.pi * f / 10000.0)))[0, 0]
+    np.testing.assert_allclose(h_eig, h_ref, rtol=1e-8, atol=1e-12 * np.abs(h_ref).max())
