@@ -599,7 +599,7 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
     DiscreteController
         With ``report`` holding ``prewarp_error`` (relative, at ``prewarp_hz``),
         ``band_max_rel_error`` / ``band_max_db_error`` / ``band_max_phase_error_deg`` of
-        ``Fd`` against ``F`` over the band, ``sos_error``, the discrete loop's
+        ``Fd`` against ``F`` over the band (the first at ``band_max_error_hz``), ``sos_error``, the discrete loop's
         ``pole_radius_max`` and ``decay_rate_per_s`` (None for a loop without states),
         ``s_band_max_db_discrete`` and ``s_band_max_db_continuous`` (same grid), ``s_peak_db_discrete`` / ``_continuous``
         (H-infinity norms of S, :func:`discrete_hinf_norm`) and their frequencies
@@ -684,6 +684,7 @@ def discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz, f_max_hz=No
         "prewarp_error": float(prewarp_err),
         "band_max_rel_error": float(rel.max()), "band_max_db_error": float(dbe.max()),
         "band_max_phase_error_deg": float(phe.max()),
+        "band_max_error_hz": float(f[int(np.argmax(rel))]),
         "sos_error": sos_err, "sos_rtol": float(sos_rtol), "n_sections": int(sos.shape[0]),
         "pole_radius_max": loop.radius,
         "decay_rate_per_s": loop.decay_rate if loop.poles.size else None,

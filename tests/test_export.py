@@ -207,6 +207,9 @@ def test_report_numbers(plant, controller):
     dc = xp.discretise_controller(controller, plant, fs, FP, BAND)
     r = dc.report
     assert r["prewarp_error"] < 1e-10
+    fb = np.array([r["band_max_error_hz"]])
+    e_at = abs(xp.discrete_freqresp(dc.Fd, fb)[0] / freqresp(controller, 2 * np.pi * fb)[0] - 1)
+    assert e_at == pytest.approx(r["band_max_rel_error"], rel=1e-9)
     # independent recomputation of the in-band |S| of both loops on the same grid
     f = np.geomspace(*BAND, r["n_band_points"])
     s_c = 1 / (1 + freqresp(plant, 2 * np.pi * f) * freqresp(controller, 2 * np.pi * f))
