@@ -123,6 +123,7 @@ def _band(band_hz):
 
 
 def _discrete_ss(A, B, C, D, dt):
+    """``control.StateSpace`` with sample period ``dt`` (deprecation notices silenced)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         return control.ss(np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C), np.atleast_2d(D),
@@ -202,7 +203,8 @@ def tustin_zpk(F, sample_rate_hz, prewarp_hz):
     if np.any(np.abs(k - pc) <= 1e-12 * np.maximum(np.abs(k + pc), 1.0)):
         raise ValueError(f"F has a pole at s = {k:.6g} rad/s, which the bilinear map sends to "
                          "z = infinity: choose another prewarp_hz or sample_rate_hz")
-    # a zero at s = k maps to z = infinity: it removes one of the zeros at z = -1
+    # a zero at s = k maps to z = infinity: its factor (s - k) becomes -2k / (z + 1), so it
+    # drops out and the discrete controller has one zero fewer than poles
     at_k = np.abs(k - zc) <= 1e-12 * np.maximum(np.abs(k + zc), 1.0)
     zd = np.concatenate([(k + zc[~at_k]) / (k - zc[~at_k]),
                          -np.ones(pc.size - zc.size)])
