@@ -204,10 +204,13 @@ def tustin_zpk(F, sample_rate_hz, prewarp_hz):
         raise ValueError(f"F has a pole at s = {k:.6g} rad/s, which the bilinear map sends to "
                          "z = infinity: choose another prewarp_hz or sample_rate_hz")
     # a zero at s = k maps to z = infinity: its factor (s - k) becomes -2k / (z + 1), so it
-    # drops out and the discrete controller has one zero fewer than poles
-    at_k = np.abs(k - zc) <= 1e-12 * np.maximum(np.abs(k + zc), 1.0)
-    zd = np.concatenate([(k + zc[~at_k]) / (k - zc[~at_k]),
-                         -np.ones(pc.size - zc.size)])
+    # drops out and the discrete controller has one zero fewer than poles. A zero next to k
+    # maps to |z_d| > 1e8, where (z - z_d) is a constant to 1e-8 on the unit circle: it is
+    # dropped too and the fitted gain takes the constant
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmap = (k + zc) / (k - zc)
+    far = ~np.isfinite(zmap) | (np.abs(zmap) > 1e8)
+    zd = np.concatenate([zmap[~far], -np.ones(pc.size - zc.size)])
     pd = (k + pc) / (k - pc)
     Fd = tustin(F, fs, fp)
     f = _check_grid(fs, (fp / 10, fp), pd)
@@ -522,6 +525,16 @@ def controller_sos(F, sample_rate_hz, prewarp_hz, band_hz=None, rtol=1e-6):
         sos = np.array([[gain, 0.0, 0.0, 1.0, 0.0, 0.0]])
     else:
         sos = sig.zpk2sos(z, p, gain, pairing="nearest")
+        # zpk2sos pads missing zeros with zeros at z = 0, which multiplies the filter by
+        # z^(n_p - n_z), a time advance (zpk2sos([], [0.5], 1) is 1 / (1 - 0.5 z^-1)); each
+        # padded zero sits in a row with b2 = 0: removing it delays that row's numerator,
+        # [b0, b1, 0] -> [0, b0, b1]
+        for _ in range(p.size - z.size):
+            rows = np.flatnonzero((sos[:, 2] == 0) & (np.abs(sos[:, :3]).sum(axis=1) > 0))
+            if rows.size == 0:
+                raise InaccurateSections("no section holds a zero at the origin to remove")
+            i = rows[-1]
+            sos[i, :3] = [0.0, sos[i, 0], sos[i, 1]]
     Fd = tustin(F, fs, fp)
     f = _check_grid(fs, band, p)
     h = discrete_freqresp(Fd, f)

@@ -355,3 +355,21 @@ def test_large_discrete_response_by_eigendecomposition(plant, controller):
     h_eig = xp.discrete_freqresp(Gd, f)
     h_ref = np.asarray(Gd.horner(np.exp(2j * np.pi * f / 10000.0)))[0, 0]
     np.testing.assert_allclose(h_eig, h_ref, rtol=1e-8, atol=1e-12 * np.abs(h_ref).max())
+
+
+def test_a_zero_at_the_prewarp_gain_drops_out():
+    # F = (s - k)/(s + 10): its zero maps to z = infinity, F_d = gain / (z - p)
+    fs, fp = 1000.0, 50.0
+    k = _k(fs, fp)
+    F = state_space([[-10.0]], [[1.0]], [[-(k + 10.0)]], [[1.0]])
+    z, p, g = xp.tustin_zpk(F, fs, fp)
+    assert z.size == 0 and p == pytest.approx([(k - 10) / (k + 10)])
+    assert g == pytest.approx(-2 * k / (k + 10), rel=1e-9)
+    sos, err = xp.controller_sos(F, fs, fp, (5.0, 200.0))
+    assert err < 1e-9
+    # the impulse response starts one sample late (no direct feed-through), as g / (z - p) does
+    x = np.zeros(50)
+    x[0] = 1.0
+    y = sig.sosfilt(sos, x)
+    assert y[0] == 0.0
+    np.testing.assert_allclose(y[1:], g * p[0].real ** np.arange(49), rtol=1e-12)
