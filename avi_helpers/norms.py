@@ -5,6 +5,8 @@
 certifies the result with the Hamiltonian eigenvalue test at ``gamma (1 + tol)``.
 """
 
+from dataclasses import dataclass
+
 import control
 import numpy as np
 import scipy.linalg as sla
@@ -12,7 +14,8 @@ import scipy.linalg as sla
 from .realization import (block_eig, frequency_response_function, is_stable,
                           second_order_source, working_realization)
 
-__all__ = ["hinf_norm", "require_stable", "FrequencyEvaluator"]
+__all__ = ["hinf_norm", "require_stable", "FrequencyEvaluator", "NormCertificate",
+           "ResidualCorrectedResponse"]
 
 
 def require_stable(sys, what="system"):
@@ -28,7 +31,44 @@ def require_stable(sys, what="system"):
                          "the H-infinity norm and Gramians need a stable system")
 
 
-def hinf_norm(sys, tol=1e-10, return_freq=False):
+@dataclass
+class NormCertificate:
+    """What :func:`hinf_norm` computed, with the evidence for it.
+
+    Attributes
+    ----------
+    value : float
+        The H-infinity norm.
+    freq : float
+        Where it is attained (rad/s; ``inf``: ``sigma_max(D)``, approached at infinity).
+    working_value : float
+        The peak on the working realisation (double-precision frequency response).
+    certified : bool
+        The level ``working_value (1 + tol)`` is not exceeded on the working realisation: its
+        Hamiltonian matrix has no eigenvalue on the imaginary axis, or (for eigenvalues that
+        a relative test of 1e-6 cannot tell from imaginary) none of the frequencies they give,
+        nor the midpoints between them, exceeds the level.
+    floor : float
+        ``eps cond(Z(freq))``, ``Z = K - w^2 M + i w C`` (a model of a structure) or
+        ``i w I - A``: the relative accuracy a backward-stable evaluation of the response has
+        at the peak (how far ``working_value`` may be from the matrices' exact peak).
+    refined : bool
+        The peak was refined on residual-corrected solves (``floor`` above ``tol``).
+    converged : bool
+        Every residual-corrected solve converged (``eps cond(Z) < 1``): ``value`` is then the
+        peak of the response of the matrices as given, to about ``tol``.
+    """
+
+    value: float
+    freq: float
+    working_value: float
+    certified: bool
+    floor: float
+    refined: bool = False
+    converged: bool = True
+
+
+def hinf_norm(sys, tol=1e-10, return_freq=False, return_certificate=False):
     """H-infinity norm, eq. (32): ``sup_w sigma_max(G(i w))`` of a stable system.
 
     The peak is searched on an accurate frequency response (a model of a structure from its
@@ -40,8 +80,15 @@ def hinf_norm(sys, tol=1e-10, return_freq=False):
     Hamiltonian matrix of the level set ``sigma_max(G(i w)) = gamma (1 + tol)`` (Boyd-Balakrishnan /
     Bruinsma-Steinbuch): the frequencies of its (numerically) imaginary eigenvalues and the
     midpoints between them are searched too, until no frequency raises the value by more
-    than ``tol`` relative. The returned value is attained at the returned frequency (a lower
-    bound up to the round-off of the frequency response); slycot's ``ab13dd`` (behind
+    than ``tol`` relative, which certifies the level.
+
+    Where the response is ill-conditioned at the peak (``eps cond(Z) > tol``: a soft mode
+    fully coupled to a much stiffer one, for example, where a backward-stable solve is off
+    by up to 1e-3 relative at the soft resonance), the peak is refined once more on
+    residual-corrected solves: ``Z x = q`` solved in double precision, its residual computed
+    in twice the working precision (error-free products and sums), and the correction
+    repeated until it stops changing ``x``. That gives the response of the matrices as given
+    to a few ``eps`` whenever ``eps cond(Z) < 1``. slycot's ``ab13dd`` (behind
     ``control.linfnorm``) is not used: it under-estimated lightly damped peaks by up to 3e-3
     relative and over-estimated an error system at its round-off level.
 
@@ -54,6 +101,8 @@ def hinf_norm(sys, tol=1e-10, return_freq=False):
     return_freq : bool
         Also return the frequency (rad/s) of the peak (``inf`` if the supremum is
         ``sigma_max(D)``, approached at infinite frequency).
+    return_certificate : bool
+        Return a :class:`NormCertificate` instead (value, frequency and the evidence).
     """
     require_stable(sys)
     if not (np.isfinite(tol) and tol > 0):
@@ -62,12 +111,15 @@ def hinf_norm(sys, tol=1e-10, return_freq=False):
     D = np.asarray(sys.D, dtype=float)
     d_norm = float(np.linalg.norm(D, 2)) if D.size else 0.0
     if sys.nstates == 0:
-        return (d_norm, 0.0) if return_freq else d_norm
-    ev = FrequencyEvaluator(sys)
-    val, wpk = ev.peak(tol)
-    if d_norm >= val:
-        val, wpk = d_norm, np.inf
-    return (val, wpk) if return_freq else val
+        cert = NormCertificate(d_norm, 0.0, d_norm, True, 0.0)
+    else:
+        cert = FrequencyEvaluator(sys).certified_peak(tol)
+        if d_norm >= cert.value:
+            cert = NormCertificate(d_norm, np.inf, max(d_norm, cert.working_value),
+                                   cert.certified, 0.0, cert.refined, cert.converged)
+    if return_certificate:
+        return cert
+    return (cert.value, cert.freq) if return_freq else cert.value
 
 
 class FrequencyEvaluator:
@@ -80,6 +132,8 @@ class FrequencyEvaluator:
         self.structured = second_order_source(sys) is not None
         self.frf = frequency_response_function(sys) if self.structured else None
         self.n = A.shape[0]
+        self.sys = sys
+        self.candidates = []         # (value, frequency) of every refined local maximum
         lam, V = block_eig(A)
         self.lam = lam
         self.modal = bool(np.isfinite(np.linalg.cond(V)) and np.linalg.cond(V) < 1e8)
@@ -128,6 +182,7 @@ class FrequencyEvaluator:
         vals = self.sigma(grid)
         best_i = int(np.argmax(vals))
         best = (float(vals[best_i]), float(grid[best_i]))
+        self.candidates.append(best)
         n = grid.size
         for i in range(n):
             left = vals[i - 1] if i > 0 else -np.inf
@@ -136,6 +191,7 @@ class FrequencyEvaluator:
                 wl = grid[i - 1] if i > 0 else grid[i]
                 wh = grid[i + 1] if i < n - 1 else grid[i]
                 cand = self._refine(wl, grid[i], wh)
+                self.candidates.append(cand)
                 if cand[0] > best[0]:
                     best = cand
         return best
@@ -171,15 +227,216 @@ class FrequencyEvaluator:
                                np.geomspace(lo / 100, hi * 100,
                                             max(50, int(20 * np.log10(1e4 * hi / lo))))])
         best = self._search(grid)
+        # certified: the Hamiltonian of the level best (1 + tol) has no imaginary eigenvalue,
+        # or none of the frequencies it points to (and the midpoints between them) exceeds it
+        self.certified = False
         for _ in range(30):
             gamma = best[0] * (1 + tol)
             wx = self._hamiltonian_freqs(gamma) if gamma > 0 else np.zeros(0)
             if wx.size == 0:
+                self.certified = True
                 break
             mids = 0.5 * (wx[1:] + wx[:-1]) if wx.size > 1 else np.zeros(0)
             cand = self._search(np.concatenate([wx, mids, wx * (1 - 1e-6), wx * (1 + 1e-6),
                                                 [best[1]]]))
             if cand[0] <= best[0] * (1 + tol):
+                self.certified = True
                 break
             best = cand
         return best
+
+    def certified_peak(self, tol):
+        """The peak as a :class:`NormCertificate` (see :func:`hinf_norm`)."""
+        val, wpk = self.peak(tol)
+        certified = self.certified or val == 0
+        acc = ResidualCorrectedResponse(self.sys)
+        floor = acc.floor(wpk)
+        if not floor > tol:
+            return NormCertificate(val, wpk, val, certified, floor)
+        # refine every candidate peak that the working response cannot tell from the best
+        cands = sorted({(v, w) for v, w in self.candidates
+                        if v >= val * (1 - 10 * floor - 1e-6)} | {(val, wpk)}, reverse=True)[:8]
+        best, converged = (-1.0, wpk), True
+        for _, wc in cands:
+            v, w, ok = self._polish(acc, wc)
+            converged &= ok
+            if v > best[0]:
+                best = (v, w)
+        return NormCertificate(best[0], best[1], val, certified, floor, True, converged)
+
+    def _polish(self, acc, wc):
+        """Brent's maximisation of the residual-corrected ``sigma_max`` within one
+        half-bandwidth of the nearest pole around ``wc``: ``(value, frequency, converged)``."""
+        from scipy.optimize import minimize_scalar
+
+        k = int(np.argmin(np.abs(np.abs(self.lam.imag) - wc)))
+        hb = max(abs(self.lam[k].real), 1e-6 * max(wc, abs(self.lam[k])))
+        lo, hi = max(0.0, wc - hb), wc + hb
+        ok = [True]
+
+        def f(x):
+            v, conv = acc.sigma(x)
+            ok[0] &= conv
+            return v
+
+        pts = [(f(wc), wc)]
+        if lo == 0.0:
+            pts.append((f(0.0), 0.0))
+        res = minimize_scalar(lambda x: -f(x), bounds=(lo, hi), method="bounded",
+                              options=dict(xatol=max(1e-8 * hb, 1e-300), maxiter=100))
+        pts.append((-float(res.fun), float(res.x)))
+        v, w = max(pts)
+        return v, w, ok[0]
+
+
+# ----------------------------------------------------------------------------------------------
+# Residual-corrected frequency responses (twice the working precision in the residual)
+# ----------------------------------------------------------------------------------------------
+
+_SPLIT = 134217729.0            # 2**27 + 1 (Dekker's splitting of a double into two halves)
+EPS = np.finfo(float).eps
+
+
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _two_prod(a, b):
+    p = a * b
+    ca, cb = _SPLIT * a, _SPLIT * b
+    ah, bh = ca - (ca - a), cb - (cb - b)
+    al, bl = a - ah, b - bh
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def _dot2(A, x):
+    """``A @ x`` (real ``A`` (p, n), real ``x`` (n,)) as an unevaluated sum ``hi + lo``
+    accurate as if computed in twice the working precision (Ogita-Rump-Oishi)."""
+    hi = np.zeros(A.shape[0])
+    lo = np.zeros(A.shape[0])
+    for j in np.flatnonzero(x):
+        p, e = _two_prod(A[:, j], np.full(A.shape[0], x[j]))
+        hi, s = _two_sum(hi, p)
+        lo = lo + (s + e)
+    return hi, lo
+
+
+def _scale2(c, pair):
+    """``c * (hi + lo)`` with ``c = (ch + cl)`` a double-double scalar, as ``(hi, lo)``."""
+    (ch, cl), (h, l) = c, pair
+    p, e = _two_prod(np.full(h.shape, ch), h)
+    return p, e + (ch * l + cl * h)
+
+
+def _sum2(terms):
+    """Sum of ``(sign, (hi, lo))`` terms, rounded to double."""
+    hi = np.zeros_like(terms[0][1][0])
+    lo = np.zeros_like(hi)
+    for sign, (h, l) in terms:
+        hi, e = _two_sum(hi, sign * h)
+        lo = lo + e + sign * l
+    return hi + lo
+
+
+class ResidualCorrectedResponse:
+    """``G(i w)`` of a model solved with residual correction at single frequencies.
+
+    A model of a structure (from :func:`~avi_helpers.realization.first_order_ss`) is solved
+    as ``(K - w^2 M + i w C) x = q`` and its output taken by eqs. (8)-(10); any other model as
+    ``(i w I - A) X = B``, ``G = C X + D``, in its own matrices. Each solve is repeated on the
+    residual, computed in twice the working precision (error-free transformations), until
+    the correction no longer changes ``x``; this converges when ``eps cond(Z) < 1`` and then
+    gives the response of the matrices as given to a few ``eps``, where a backward-stable
+    solve is wrong by up to ``eps cond(Z)``.
+    """
+
+    def __init__(self, sys):
+        src = second_order_source(sys)
+        if src is not None:
+            system, self.output = src
+            self.P0, self.P1, self.P2 = (np.asarray(m, dtype=float)
+                                         for m in (system.K, system.C, system.M))
+            self.rhs = np.asarray(system.q, dtype=float)[:, None]
+            self.system = system
+        else:
+            A, B = (np.asarray(m, dtype=float) for m in (sys.A, sys.B))
+            self.output = None
+            self.P0, self.P1, self.P2 = -A, np.eye(A.shape[0]), None
+            self.rhs = B
+            self.C, self.D = np.asarray(sys.C, dtype=float), np.asarray(sys.D, dtype=float)
+
+    def matrix(self, w):
+        Z = self.P0 + 1j * w * self.P1
+        return Z - w * w * self.P2 if self.P2 is not None else Z
+
+    def floor(self, w):
+        """``eps cond_2(Z(w))`` (``inf`` for a singular ``Z``; 0 at infinite frequency)."""
+        if not np.isfinite(w):
+            return 0.0
+        c = np.linalg.cond(self.matrix(w))
+        return float(EPS * c) if np.isfinite(c) else np.inf
+
+    def _residual(self, w, b, x):
+        """``b - Z(w) x`` in twice the working precision, rounded to complex double."""
+        xr, xi = x.real.copy(), x.imag.copy()
+        w1 = (float(w), 0.0)
+        w2 = _two_prod(float(w), float(w))
+        re = [(1.0, (b, np.zeros_like(b))), (-1.0, _dot2(self.P0, xr)),
+              (1.0, _scale2(w1, _dot2(self.P1, xi)))]
+        im = [(-1.0, _dot2(self.P0, xi)), (-1.0, _scale2(w1, _dot2(self.P1, xr)))]
+        if self.P2 is not None:
+            re.append((1.0, _scale2(w2, _dot2(self.P2, xr))))
+            im.append((1.0, _scale2(w2, _dot2(self.P2, xi))))
+        return _sum2(re) + 1j * _sum2(im)
+
+    def solve(self, w):
+        """``X`` with ``Z(w) X = rhs``, residual-corrected; ``(X, converged)``."""
+        lu = sla.lu_factor(self.matrix(w), check_finite=False)
+        X = sla.lu_solve(lu, self.rhs.astype(complex))
+        converged = True
+        for j in range(X.shape[1]):
+            x, b = X[:, j], self.rhs[:, j]
+            prev = np.inf
+            for _ in range(100):
+                d = sla.lu_solve(lu, self._residual(w, b, x))
+                x = x + d
+                nd, nx = np.linalg.norm(d), np.linalg.norm(x)
+                if nd <= 2 * EPS * nx:
+                    break
+                if nd >= prev:           # no longer contracting: eps cond(Z) >= 1
+                    converged = nd <= 1e-10 * nx and converged
+                    break
+                prev = nd
+            X[:, j] = x
+        return X, converged
+
+    def response(self, w):
+        """``(G(i w), converged)`` at one frequency ``w`` (rad/s)."""
+        X, conv = self.solve(w)
+        if self.output is None:
+            G = np.array([[complex(_sum2([(1.0, _dot2(self.C, X[:, j].real))])[i]
+                                   + 1j * _sum2([(1.0, _dot2(self.C, X[:, j].imag))])[i])
+                           for j in range(X.shape[1])] for i in range(self.C.shape[0])])
+            return G + self.D, conv
+        s = self.system
+        x = X[:, 0]
+        wv = s.q if self.output == "force" else s.v
+        wv = np.asarray(wv, dtype=float)[None, :]
+        h = complex(_sum2([(1.0, _dot2(wv, x.real))])[0] + 1j * _sum2([(1.0, _dot2(wv, x.imag))])[0])
+        if self.output == "force":
+            g = 1.0 - (s.k + 1j * w * s.c) * h
+        elif self.output == "accel":
+            g = -(w * w) * h
+        else:
+            g = h
+        return np.array([[g]]), conv
+
+    def sigma(self, w):
+        """``(sigma_max(G(i w)), converged)`` at one frequency."""
+        G, conv = self.response(float(w))
+        if G.shape == (1, 1):
+            return float(abs(G[0, 0])), conv
+        return float(np.linalg.svd(G, compute_uv=False)[0]), conv
+

@@ -121,3 +121,42 @@ def modal_plant(freqs_hz, zetas, residues, d=1.0):
         Bs.append([[0.0], [1.0]])
         Cs.append([r * w * w, 0.0])
     return control.ss(sla.block_diag(*blocks), np.vstack(Bs), np.hstack(Cs)[None, :], [[d]])
+
+
+def exact_peak(system, output, brackets):
+    """Largest ``|H(i w)|`` of the exact response (:func:`exact_frf`) found in the brackets
+    ``(lo, hi)``, each searched by bounded Brent (the exact response is smooth there)."""
+    fun = lambda x: abs(exact_frf(system, x, output))   # noqa: E731
+    best = 0.0
+    for lo, hi in brackets:
+        best = max(best, fun(lo), fun(hi))
+        if hi > lo:
+            res = minimize_scalar(lambda x: -fun(x), bounds=(lo, hi), method="bounded",
+                                  options=dict(xatol=1e-7 * (hi - lo), maxiter=40))
+            best = max(best, -float(res.fun))
+    return best
+
+
+def refined_frf(system, w, output, iters=4):
+    """``H(i w)`` by direct solves refined on residuals computed in extended precision
+    (``np.longdouble``): accurate to about ``1e-19 cond(Z)`` where ``eps cond(Z) < 1e-3``."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    ld = np.longdouble
+    wl = w.astype(ld)
+    Zl = system.K.astype(ld)[None] - (wl**2)[:, None, None] * system.M.astype(ld)[None] \
+        + 1j * wl[:, None, None] * system.C.astype(ld)[None]
+    Z = Zl.astype(complex)
+    q = np.broadcast_to(system.q, (w.size, system.n))[..., None]
+    x = np.linalg.solve(Z, q.astype(complex))
+    ql = q.astype(ld)
+    for _ in range(iters):
+        r = ql - Zl @ x.astype(np.clongdouble)
+        x = x + np.linalg.solve(Z, r.astype(complex))
+    x = x[..., 0].astype(np.clongdouble)
+    if output == "force":
+        h = 1 - (ld(system.k) + 1j * wl * ld(system.c)) * (x @ system.q.astype(ld))
+    elif output == "accel":
+        h = -(wl**2) * (x @ system.v.astype(ld))
+    else:
+        h = x @ system.v.astype(ld)
+    return h.astype(complex)

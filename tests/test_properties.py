@@ -22,7 +22,8 @@ from avi_helpers.modal import MechanicalSystem
 from avi_helpers.realization import (ModalForm, first_order_ss, frequency_response,
                                      modal_coordinates_ss)
 
-from reference import direct_frf, dynamic_condition, grid_peak, hamiltonian_has_crossing
+from reference import (direct_frf, dynamic_condition, exact_frf, exact_peak, grid_peak,
+                       hamiltonian_has_crossing, refined_frf)
 
 EPS = np.finfo(float).eps
 KINDS = ("moderate", "stiff_soft_groups", "stiff_soft_coupled", "repeated", "nearly_repeated",
@@ -134,28 +135,62 @@ def _state_frf(sys, w):
     return np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0] for x in w]) + D[0, 0]
 
 
+def _grid_brackets(s, output, lo, hi, n_grid, rel):
+    """``(grid_max, brackets)``: the direct-solve grid's local maxima within ``rel`` of its
+    largest value, each with its two grid neighbours."""
+    grid = np.unique(np.concatenate([np.geomspace(lo, hi, n_grid), [0.0], _poles(s)]))
+    vals = np.abs(direct_frf(s, grid, output))
+    left = np.concatenate([[-np.inf], vals[:-1]])
+    right = np.concatenate([vals[1:], [-np.inf]])
+    idx = np.flatnonzero((vals >= left) & (vals >= right) & (vals >= (1 - rel) * vals.max()))
+    return float(vals.max()), [(grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)])
+                               for i in idx]
+
+
 @SUITE
 @given(systems)
 @pytest.mark.parametrize("output", ["force", "accel", "disp"])
 def test_hinf_norm_is_the_peak_and_certified(output, spec):
+    # against the true peak of the matrices as given, on every class, with a reference as
+    # accurate as the class needs: direct solves where they resolve the response to 1e-11
+    # (100 eps cond(Z) at the peak and at every resonance); direct solves refined on
+    # extended-precision residuals up to 1e-5; beyond (a soft mode fully coupled to a 1e6
+    # times stiffer one: eps cond(Z) up to 0.2 at the soft resonance, where a plain solve is
+    # off by up to 4e-3) the exact rational response, maximised by Brent's method on every
+    # grid peak within 5 % of the largest and on +/- 2e-4 around the returned frequency
     s = build(*spec)
     g = first_order_ss(s, output)
-    val, wpk = red.hinf_norm(g, return_freq=True)
+    cert = red.hinf_norm(g, return_certificate=True)
+    val, wpk = cert.value, cert.freq
     lo, hi = _span(s)
-    grid_max, peak = grid_peak(lambda w: direct_frf(s, w, output), lo, hi, n_grid=6000,
-                               extra=_poles(s))
     D = abs(float(np.asarray(g.D)[0, 0]))
-    peak = max(peak, D)
     w_ref = wpk if np.isfinite(wpk) else hi
     floor = float(_floor(s, [w_ref])[0])
-    # never below a dense-grid maximum (to the solves' accuracy) ...
+    ref_floor = max(floor, _pole_floor(s))
+    assert cert.converged
+    if ref_floor < 1e-5:
+        frf = (lambda w: direct_frf(s, w, output)) if ref_floor < 1e-11 else \
+            (lambda w: refined_frf(s, w, output))
+        grid_max, peak = grid_peak(frf, lo, hi, n_grid=6000, extra=_poles(s))
+    else:
+        grid_max, brackets = _grid_brackets(s, output, lo, hi, 6000, 0.05)
+        if np.isfinite(wpk):
+            brackets.append((wpk * (1 - 2e-4), wpk * (1 + 2e-4)))
+            # the value is attained: the exact response at the returned frequency
+            assert abs(val - abs(exact_frf(s, wpk, output))) <= 1e-12 * val
+        peak = max(val, exact_peak(s, output, brackets))
+    peak = max(peak, D)
+    # never below a dense-grid maximum (to the direct solves' accuracy) ...
     assert val >= grid_max * (1 - floor - 1e-12)
-    # ... within 1e-9 of the refined true peak where the data determine it that well
-    assert abs(val - peak) <= (1e-9 + floor) * peak, (val, peak, floor)
-    # ... and certified: no crossing of the level val (1 + 1e-6), one of val (1 - 1e-6)
+    # ... within 1e-9 of the true peak ...
+    assert abs(val - peak) <= 1e-9 * peak, (val, peak, floor)
+    # ... and certified: no crossing of the level working_value (1 + 1e-6) on the working
+    # realisation (the package's own test, and the test's), one of val (1 - 1e-6) where the
+    # working realisation resolves the peak that well
     work = modal_coordinates_ss(s, output)[0]
+    assert cert.certified
     if val > D * (1 + 1e-5):
-        assert not hamiltonian_has_crossing(work, val * (1 + 1e-6), rtol=1e-10)
+        assert not hamiltonian_has_crossing(work, cert.working_value * (1 + 1e-6), rtol=1e-10)
         if floor < 1e-9:     # the test itself can see the crossing just below the peak
             assert hamiltonian_has_crossing(work, val * (1 - 1e-6), rtol=1e-6)
 
