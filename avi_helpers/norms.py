@@ -313,14 +313,18 @@ def _two_prod(a, b):
 
 def _dot2(A, x):
     """``A @ x`` (real ``A`` (p, n), real ``x`` (n,)) as an unevaluated sum ``hi + lo``
-    accurate as if computed in twice the working precision (Ogita-Rump-Oishi)."""
-    hi = np.zeros(A.shape[0])
-    lo = np.zeros(A.shape[0])
-    for j in np.flatnonzero(x):
-        p, e = _two_prod(A[:, j], np.full(A.shape[0], x[j]))
-        hi, s = _two_sum(hi, p)
-        lo = lo + (s + e)
-    return hi, lo
+    accurate as if computed in twice the working precision: error-free products, then a
+    pairwise tree of error-free sums whose rounding errors are collected in ``lo``."""
+    hi, err = _two_prod(A, np.broadcast_to(x, A.shape))
+    lo = err.sum(axis=1)
+    while hi.shape[1] > 1:
+        if hi.shape[1] % 2:
+            hi = np.concatenate([hi, np.zeros((hi.shape[0], 1))], axis=1)
+        hi, err = _two_sum(hi[:, 0::2], hi[:, 1::2])
+        lo = lo + err.sum(axis=1)
+    if hi.shape[1] == 0:
+        return np.zeros(A.shape[0]), lo
+    return hi[:, 0], lo
 
 
 def _scale2(c, pair):
@@ -416,9 +420,9 @@ class ResidualCorrectedResponse:
         """``(G(i w), converged)`` at one frequency ``w`` (rad/s)."""
         X, conv = self.solve(w)
         if self.output is None:
-            G = np.array([[complex(_sum2([(1.0, _dot2(self.C, X[:, j].real))])[i]
-                                   + 1j * _sum2([(1.0, _dot2(self.C, X[:, j].imag))])[i])
-                           for j in range(X.shape[1])] for i in range(self.C.shape[0])])
+            G = np.stack([_sum2([(1.0, _dot2(self.C, X[:, j].real))])
+                          + 1j * _sum2([(1.0, _dot2(self.C, X[:, j].imag))])
+                          for j in range(X.shape[1])], axis=1)
             return G + self.D, conv
         s = self.system
         x = X[:, 0]

@@ -211,6 +211,20 @@ def test_hsv_bounds_of_the_hankel_norm(spec, output):
     assert peak <= 2 * hsv.sum() * (1 + 1e-6)
 
 
+def _reference(s, output):
+    """``(frf, rel)``: the response a reduction's error is measured against, and its relative
+    accuracy. The reductions work on the model in scaled undamped-modal coordinates; where
+    direct solves of the data resolve the resonances to 1e-6 (100 eps cond(Z)) they are the
+    reference; elsewhere (a soft mode fully coupled to a 1e6 times stiffer one) the data
+    determine the soft resonance only to eps (omega_max / omega_min)^2 relative (the FRF
+    property bounds that distance) and the reference is the modal-coordinate model itself,
+    solved per frequency (its A is close to normal: a solve is accurate to ~1e-13 there)."""
+    if _pole_floor(s) < 1e-6:
+        return (lambda w: direct_frf(s, w, output)), _pole_floor(s)
+    work = modal_coordinates_ss(s, output)[0]
+    return (lambda w: _state_frf(work, w)), 1e-12
+
+
 @SUITE
 @given(systems, st.integers(1, 9))
 def test_balanced_truncation_error_between_sigma_and_bound(spec, order):
@@ -221,15 +235,12 @@ def test_balanced_truncation_error_between_sigma_and_bound(spec, order):
     # a split of (nearly) equal HSVs is not a valid truncation; an error below 1e-8 of the
     # largest HSV is below what double precision resolves beside the kept part
     assume(hsv[r - 1] > hsv[r] * (1 + 1e-6) and hsv[r] > 1e-8 * hsv[0])
-    # where two backward-stable solves of the data may differ by more than 1e-6 at a
-    # resonance (a soft mode fully coupled to a 1e6 times stiffer one), the true error is
-    # not known to the test: such systems are covered by the FRF and norm properties only
-    assume(_pole_floor(s) < 1e-6)
     bt = red.balanced_truncation(g, order=r)
     lo, hi = _span(s)
-    _, err = grid_peak(lambda w: direct_frf(s, w, "force") - frequency_response(bt.sys, w),
+    frf, acc = _reference(s, "force")
+    _, err = grid_peak(lambda w: frf(w) - frequency_response(bt.sys, w),
                        lo, hi, n_grid=2000, extra=_poles(s))
-    rel = 1e-6 + _pole_floor(s)
+    rel = 1e-6 + acc
     slack = 1e-9 * bt.hsv[0]           # HSVs carry an absolute error of order 1e-9 hsv_0
     assert bt.error == pytest.approx(err, rel=rel, abs=slack)
     assert bt.hsv[r] * (1 - rel) - slack <= err <= bt.bound * (1 + rel) + slack
@@ -251,14 +262,13 @@ def test_modal_truncation_error_is_eq31(spec, pick):
     rng = np.random.default_rng(pick)
     keep = np.flatnonzero(rng.random(mf.n_modes) < 0.5)
     assume(0 < keep.size < mf.n_modes)
-    assume(_pole_floor(s) < 1e-6)          # as in the balanced truncation property
     mt = red.modal_truncation(mf, keep)
     lo, hi = _span(s)
-    _, err = grid_peak(lambda w: direct_frf(s, w, "force") - _state_frf(mt.sys, w), lo, hi,
-                       n_grid=2000, extra=_poles(s))
-    _, gmax = grid_peak(lambda w: direct_frf(s, w, "force"), lo, hi, n_grid=2000,
-                        extra=_poles(s))
-    # absolute floor: the solves' accuracy on the whole response (a removed nearly
+    frf, acc = _reference(s, "force")
+    _, err = grid_peak(lambda w: frf(w) - _state_frf(mt.sys, w), lo, hi, n_grid=2000,
+                       extra=_poles(s))
+    _, gmax = grid_peak(frf, lo, hi, n_grid=2000, extra=_poles(s))
+    # absolute floor: the reference's accuracy on the whole response (a removed nearly
     # uncontrollable mode contributes less than that)
-    assert mt.error == pytest.approx(err, rel=1e-6 + _pole_floor(s), abs=_pole_floor(s) * gmax)
+    assert mt.error == pytest.approx(err, rel=1e-6 + acc, abs=max(acc, 1e-12) * gmax)
     assert mt.error <= mt.bound * (1 + 1e-9)
