@@ -120,6 +120,81 @@ def test_hinf_norm_of_error_system_stiff_chain():
     assert bt.hsv[2] * (1 - 1e-9) <= bt.error <= bt.bound * (1 + 1e-9)
 
 
+
+def coupled_stiff_soft():
+    """3 DOFs, M = I, modes at 0.01, 3 and 1e4 rad/s fully mixed over the DOFs (a random
+    rotation), 0.1 % damping: at the soft resonance eps cond(K - w^2 M + i w C) is about 0.05."""
+    Q = np.linalg.qr(np.random.default_rng(11).standard_normal((3, 3)))[0]
+    om, zeta = np.array([1e-2, 3.0, 1e4]), 1e-3
+    K = Q @ np.diag(om**2) @ Q.T
+    C = Q @ np.diag(2 * zeta * om) @ Q.T
+    sym = lambda X: 0.5 * (X + X.T)   # noqa: E731
+    return MechanicalSystem(np.eye(3), sym(C), sym(K), Q @ np.array([1.0, -0.7, 0.4]),
+                            np.array([0.3, 1.0, -0.5]), 2.0, 0.05)
+
+
+@pytest.mark.parametrize("output", ["force", "accel", "disp"])
+def test_hinf_norm_exact_on_a_fully_coupled_stiff_soft_structure(output):
+    s = coupled_stiff_soft()
+    cert = red.hinf_norm(first_order_ss(s, output), return_certificate=True)
+    assert cert.certified and cert.converged
+    w = cert.freq
+    exact = abs(exact_frf(s, w, output))
+    # the value is the exact response of the matrices at the returned frequency ...
+    assert cert.value == pytest.approx(exact, rel=1e-12)
+    # ... a local maximum of it ...
+    for f in (1 - 1e-5, 1 + 1e-5, 1 - 1e-3, 1 + 1e-3):
+        assert abs(exact_frf(s, w * f, output)) <= cert.value * (1 + 1e-12)
+    # ... where a plain backward-stable solve is off by far more than the tolerance
+    if cert.refined:
+        assert abs(abs(direct_frf(s, [w], output)[0]) - exact) > 1e-7 * exact
+
+
+def test_hinf_norm_exact_on_an_ill_conditioned_state_space_model():
+    # a lightly damped 8-state model in coordinates with cond(T) ~ 1e5: the working
+    # (diagonalised) response is off by more than 1e-10 at the peak, the residual-corrected
+    # solve is exact for the matrices as given (checked in rational arithmetic)
+    from fractions import Fraction
+    rng = np.random.default_rng(5)
+    blocks = [np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
+              for w, z in ((3.0, 2e-3), (40.0, 1e-3), (41.0, 1e-3), (900.0, 5e-3))]
+    import scipy.linalg as sla
+    T = rng.standard_normal((8, 8)) @ np.diag(10 ** np.linspace(0, 5, 8))
+    A = T @ sla.block_diag(*blocks) @ np.linalg.inv(T)
+    B, C = rng.standard_normal((8, 1)), rng.standard_normal((1, 8))
+    g = control.ss(A, B, C, 0.0)
+    cert = red.hinf_norm(g, return_certificate=True)
+    assert cert.certified and cert.converged
+
+    def exact(w):
+        n = 8
+        W = Fraction(float(w))
+        # (i w I - A) x = B in real form [[-A, -W I], [W I, -A]] [xr; xi] = [B; 0]
+        F = [[Fraction(float(-A[i, j])) for j in range(n)] + [-W if i == j else Fraction(0)
+                                                              for j in range(n)]
+             + [Fraction(float(B[i, 0]))] for i in range(n)]
+        F += [[W if i == j else Fraction(0) for j in range(n)]
+              + [Fraction(float(-A[i, j])) for j in range(n)] + [Fraction(0)] for i in range(n)]
+        m = 2 * n
+        for i in range(m):
+            p = max(range(i, m), key=lambda r: abs(F[r][i]))
+            F[i], F[p] = F[p], F[i]
+            for r in range(i + 1, m):
+                f = F[r][i] / F[i][i]
+                if f:
+                    F[r] = [a - f * b for a, b in zip(F[r], F[i])]
+        x = [Fraction(0)] * m
+        for i in reversed(range(m)):
+            x[i] = (F[i][m] - sum(F[i][j] * x[j] for j in range(i + 1, m))) / F[i][i]
+        cr = [Fraction(float(c)) for c in C[0]]
+        return abs(complex(float(sum(a * b for a, b in zip(cr, x[:n]))),
+                           float(sum(a * b for a, b in zip(cr, x[n:])))))
+
+    assert cert.value == pytest.approx(exact(cert.freq), rel=1e-12)
+    for f in (1 - 1e-5, 1 + 1e-5):
+        assert exact(cert.freq * f) <= cert.value * (1 + 1e-12)
+
+
 # ------------------------------------------------------------------ C, D, E: HSVs, balancing
 
 def test_hsv_of_stiff_plus_soft_acceleration_plant():
