@@ -56,7 +56,8 @@ class NormCertificate:
         The peak was refined on residual-corrected solves (``floor`` above ``tol``).
     converged : bool
         Every residual-corrected solve converged (``eps cond(Z) < 1``): ``value`` is then the
-        peak of the response of the matrices as given, to about ``tol``.
+        peak of the response of the matrices as given, to about ``tol``. If not, ``value``
+        is the working value, accurate only to about ``floor``.
     """
 
     value: float
@@ -259,10 +260,14 @@ class FrequencyEvaluator:
         best, converged = (-1.0, wpk), True
         for _, wc in cands:
             v, w, ok = self._polish(acc, wc)
-            converged &= ok
+            converged &= ok and np.isfinite(v)
             if v > best[0]:
                 best = (v, w)
-        return NormCertificate(best[0], best[1], val, certified, floor, True, converged)
+        if not (converged and best[0] > 0):
+            # eps cond(Z) >= 1 somewhere: no double-precision solve resolves the peak; the
+            # working value stands, flagged as not converged
+            return NormCertificate(val, wpk, val, certified, floor, True, False)
+        return NormCertificate(best[0], best[1], val, certified, floor, True, True)
 
     def _polish(self, acc, wc):
         """Brent's maximisation of the residual-corrected ``sigma_max`` within one
@@ -404,7 +409,10 @@ class ResidualCorrectedResponse:
             x, b = X[:, j], self.rhs[:, j]
             prev = np.inf
             for _ in range(100):
-                d = sla.lu_solve(lu, self._residual(w, b, x))
+                d = sla.lu_solve(lu, self._residual(w, b, x), check_finite=False)
+                if not np.all(np.isfinite(d)):
+                    converged = False
+                    break
                 x = x + d
                 nd, nx = np.linalg.norm(d), np.linalg.norm(x)
                 if nd <= 2 * EPS * nx:
