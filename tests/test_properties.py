@@ -9,13 +9,16 @@ come in classes: moderate spreads of frequency; stiff-plus-soft with natural fre
 orthogonal to the actuator. Tolerances are tied to the conditioning of the dynamic stiffness
 at each frequency (a backward-stable computation is wrong by about eps * cond, no better).
 
-Derandomised, bounded example counts: the suite is deterministic and takes about 20-40 s.
+Derandomised, bounded example counts (plus two fixed fully coupled stiff-plus-soft examples
+for the norm): the suite is deterministic and takes about 15 s of CPU (28 s on a loaded
+2-core machine). No draw is excluded for its conditioning: each property picks a reference
+accurate enough for the draw (see ``_reference`` and the norm property).
 """
 
 import control
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, example, given, settings, strategies as st
 
 from avi_helpers import reduction as red
 from avi_helpers.modal import MechanicalSystem
@@ -130,9 +133,12 @@ def kind_is_coupled(spec):
 
 
 def _state_frf(sys, w):
+    """``D + C (i w I - A)^-1 B`` by one (batched) solve per frequency."""
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    eye = np.eye(A.shape[0])
-    return np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0] for x in w]) + D[0, 0]
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    Z = 1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None]
+    x = np.linalg.solve(Z, np.broadcast_to(B.astype(complex), (w.size,) + B.shape))
+    return (C @ x)[:, 0, 0] + D[0, 0]
 
 
 def _grid_brackets(s, output, lo, hi, n_grid, rel):
@@ -149,6 +155,8 @@ def _grid_brackets(s, output, lo, hi, n_grid, rel):
 
 @SUITE
 @given(systems)
+@example(spec=("stiff_soft_coupled", 3, 1001))     # plain solves off by 3.9e-3 at the peak
+@example(spec=("stiff_soft_coupled", 5, 1003))     # and by 1.7e-6 (with an inner mode)
 @pytest.mark.parametrize("output", ["force", "accel", "disp"])
 def test_hinf_norm_is_the_peak_and_certified(output, spec):
     # against the true peak of the matrices as given, on every class, with a reference as
@@ -238,7 +246,7 @@ def test_balanced_truncation_error_between_sigma_and_bound(spec, order):
     bt = red.balanced_truncation(g, order=r)
     lo, hi = _span(s)
     frf, acc = _reference(s, "force")
-    _, err = grid_peak(lambda w: frf(w) - frequency_response(bt.sys, w),
+    _, err = grid_peak(lambda w: frf(w) - _state_frf(bt.sys, w),
                        lo, hi, n_grid=2000, extra=_poles(s))
     rel = 1e-6 + acc
     slack = 1e-9 * bt.hsv[0]           # HSVs carry an absolute error of order 1e-9 hsv_0
