@@ -14,7 +14,7 @@ import scipy.linalg as sla
 from .realization import (block_eig, frequency_response_function, is_stable,
                           second_order_source, working_realization)
 
-__all__ = ["hinf_norm", "require_stable", "FrequencyEvaluator", "NormCertificate",
+__all__ = ["hinf_norm", "linf_norm", "require_stable", "FrequencyEvaluator", "NormCertificate",
            "ResidualCorrectedResponse"]
 
 
@@ -121,6 +121,39 @@ def hinf_norm(sys, tol=1e-10, return_freq=False, return_certificate=False):
     if return_certificate:
         return cert
     return (cert.value, cert.freq) if return_freq else cert.value
+
+
+def linf_norm(sys, tol=1e-10, return_certificate=False):
+    """L-infinity norm ``sup_w sigma_max(G(i w))`` of a system with no pole on the imaginary
+    axis (stable or not), by the search and certificate of :func:`hinf_norm` (the Hamiltonian
+    test characterises the level crossings of any system without imaginary-axis poles).
+
+    Raises ``ValueError`` for a pole on (within 1e-12 relative of) the imaginary axis, where
+    the norm is infinite.
+    """
+    if not isinstance(sys, control.StateSpace):
+        raise ValueError(f"system must be a control.StateSpace, got {type(sys).__name__}")
+    A = np.asarray(sys.A, dtype=float)
+    if A.size and not np.all(np.isfinite(A)):
+        raise ValueError("system has NaN or inf in its A matrix")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be positive, got {tol!r}")
+    tol = max(float(tol), 1e-14)
+    lam = np.linalg.eigvals(A) if A.size else np.zeros(0)
+    on_axis = lam[np.abs(lam.real) <= 1e-12 * np.maximum(np.abs(lam), 1e-300)]
+    if on_axis.size:
+        raise ValueError(f"system has a pole on the imaginary axis ({on_axis[0]:.6g}): "
+                         "its L-infinity norm is infinite")
+    D = np.asarray(sys.D, dtype=float)
+    d_norm = float(np.linalg.norm(D, 2)) if D.size else 0.0
+    if sys.nstates == 0:
+        cert = NormCertificate(d_norm, 0.0, d_norm, True, 0.0)
+    else:
+        cert = FrequencyEvaluator(sys).certified_peak(tol)
+        if d_norm >= cert.value:
+            cert = NormCertificate(d_norm, np.inf, max(d_norm, cert.working_value),
+                                   cert.certified, 0.0, cert.refined, cert.converged)
+    return cert if return_certificate else cert.value
 
 
 class FrequencyEvaluator:

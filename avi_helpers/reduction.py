@@ -14,7 +14,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from .norms import hinf_norm, require_stable
+from .norms import hinf_norm, linf_norm, require_stable
 from .realization import ModalForm, is_stable, working_realization
 
 __all__ = ["hinf_norm", "gramians", "hankel_singular_values", "balanced_realization",
@@ -415,7 +415,8 @@ def relative_error_norm(G, Gr, tol=1e-10):
 
     ``G^-1 G_r - 1`` is formed as one state-space system from ``G^-1 = (A - B D^-1 C,
     B D^-1, -D^-1 C, D^-1)``. When ``G`` has right-half-plane zeros the system is unstable and
-    the L-infinity norm (the peak over the imaginary axis) is returned.
+    the L-infinity norm (the peak over the imaginary axis, :func:`~avi_helpers.norms.linf_norm`,
+    not slycot's ``ab13dd``) is returned.
     """
     A, B, C, D = (np.asarray(m, dtype=float) for m in (G.A, G.B, G.C, G.D))
     Ar, Br, Cr, Dr = (np.asarray(m, dtype=float) for m in (Gr.A, Gr.B, Gr.C, Gr.D))
@@ -434,8 +435,7 @@ def relative_error_norm(G, Gr, tol=1e-10):
     E = control.ss(Ae, Be, Ce, De)
     if is_stable(E):
         return hinf_norm(E, tol=tol)
-    val, _ = control.linfnorm(E, tol=tol)
-    return float(val)
+    return linf_norm(E, tol=tol)
 
 
 def _well_conditioned(sys):

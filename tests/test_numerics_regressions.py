@@ -369,3 +369,24 @@ def test_scaled_plant_keeps_structure():
     np.testing.assert_allclose(np.asarray(mf0.sys.A), np.asarray(mf.sys.A), rtol=1e-14)
     with pytest.raises(ValueError, match="non-zero"):
         scale_states(g, np.zeros(4))
+
+
+def test_linf_norm_of_an_unstable_lightly_damped_system():
+    # an unstable pole at +0.5 and a 0.1 %-damped pair at 10 rad/s (the relative error of a
+    # non-minimum-phase plant has this shape): the peak against a dense grid refined by Brent
+    from avi_helpers.norms import linf_norm
+    A = np.array([[0.5, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -100.0, -0.02]])
+    B, C = np.array([[1.0], [0.0], [1.0]]), np.array([[2.0, 30.0, 0.5]])
+    g = control.ss(A, B, C, [[0.1]])
+
+    def frf(w):
+        return np.array([(C @ np.linalg.solve(1j * x * np.eye(3) - A, B))[0, 0] + 0.1
+                         for x in np.atleast_1d(w)])
+
+    _, peak = grid_peak(frf, 1e-3, 1e4, n_grid=4000, extra=[10.0])
+    cert = linf_norm(g, return_certificate=True)
+    assert cert.certified and cert.converged
+    assert cert.value == pytest.approx(peak, rel=1e-9)
+    assert abs(frf(cert.freq)[0]) == pytest.approx(cert.value, rel=1e-9)
+    with pytest.raises(ValueError, match="imaginary axis"):
+        linf_norm(control.ss([[0.0, 1.0], [-4.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], 0.0))
