@@ -8,7 +8,7 @@ beside ours; and the values it saved must satisfy a property that could fail: er
 (eqs. (33), (38)), the bracket of the gamma iteration, probabilities in [0, 1], the simulated
 attenuation against the one predicted from the frequency responses.
 
-Cost: 13 notebook runs, about 2.5 minutes of CPU (10 minutes of wall time on a loaded 2-core
+Cost: 13 notebook runs, about 2.3 minutes of CPU (5.5 minutes of wall time on a loaded 2-core
 machine); they cover the runs of ``test_notebook03_small_model.py`` and of the notebook
 tests in ``test_design_notebooks.py``.
 """
