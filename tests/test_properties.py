@@ -9,20 +9,24 @@ come in classes: moderate spreads of frequency; stiff-plus-soft with natural fre
 orthogonal to the actuator. Tolerances are tied to the conditioning of the dynamic stiffness
 at each frequency (a backward-stable computation is wrong by about eps * cond, no better).
 
-Derandomised, bounded example counts: the suite is deterministic and takes about 20-40 s.
+Derandomised, bounded example counts (plus two fixed fully coupled stiff-plus-soft examples
+for the norm): the suite is deterministic and takes about 15 s of CPU (28 s on a loaded
+2-core machine). No draw is excluded for its conditioning: each property picks a reference
+accurate enough for the draw (see ``_reference`` and the norm property).
 """
 
 import control
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, example, given, settings, strategies as st
 
 from avi_helpers import reduction as red
 from avi_helpers.modal import MechanicalSystem
 from avi_helpers.realization import (ModalForm, first_order_ss, frequency_response,
                                      modal_coordinates_ss)
 
-from reference import direct_frf, dynamic_condition, grid_peak, hamiltonian_has_crossing
+from reference import (direct_frf, dynamic_condition, exact_frf, exact_peak, grid_peak,
+                       hamiltonian_has_crossing, refined_frf)
 
 EPS = np.finfo(float).eps
 KINDS = ("moderate", "stiff_soft_groups", "stiff_soft_coupled", "repeated", "nearly_repeated",
@@ -129,33 +133,72 @@ def kind_is_coupled(spec):
 
 
 def _state_frf(sys, w):
+    """``D + C (i w I - A)^-1 B`` by one (batched) solve per frequency."""
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    eye = np.eye(A.shape[0])
-    return np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0] for x in w]) + D[0, 0]
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    Z = 1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None]
+    x = np.linalg.solve(Z, np.broadcast_to(B.astype(complex), (w.size,) + B.shape))
+    return (C @ x)[:, 0, 0] + D[0, 0]
+
+
+def _grid_brackets(s, output, lo, hi, n_grid, rel):
+    """``(grid_max, brackets)``: the direct-solve grid's local maxima within ``rel`` of its
+    largest value, each with its two grid neighbours."""
+    grid = np.unique(np.concatenate([np.geomspace(lo, hi, n_grid), [0.0], _poles(s)]))
+    vals = np.abs(direct_frf(s, grid, output))
+    left = np.concatenate([[-np.inf], vals[:-1]])
+    right = np.concatenate([vals[1:], [-np.inf]])
+    idx = np.flatnonzero((vals >= left) & (vals >= right) & (vals >= (1 - rel) * vals.max()))
+    return float(vals.max()), [(grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)])
+                               for i in idx]
 
 
 @SUITE
 @given(systems)
+@example(spec=("stiff_soft_coupled", 3, 1001))     # plain solves off by 3.9e-3 at the peak
+@example(spec=("stiff_soft_coupled", 5, 1003))     # and by 1.7e-6 (with an inner mode)
 @pytest.mark.parametrize("output", ["force", "accel", "disp"])
 def test_hinf_norm_is_the_peak_and_certified(output, spec):
+    # against the true peak of the matrices as given, on every class, with a reference as
+    # accurate as the class needs: direct solves where they resolve the response to 1e-11
+    # (100 eps cond(Z) at the peak and at every resonance); direct solves refined on
+    # extended-precision residuals up to 1e-5; beyond (a soft mode fully coupled to a 1e6
+    # times stiffer one: eps cond(Z) up to 0.2 at the soft resonance, where a plain solve is
+    # off by up to 4e-3) the exact rational response, maximised by Brent's method on every
+    # grid peak within 5 % of the largest and on +/- 2e-4 around the returned frequency
     s = build(*spec)
     g = first_order_ss(s, output)
-    val, wpk = red.hinf_norm(g, return_freq=True)
+    cert = red.hinf_norm(g, return_certificate=True)
+    val, wpk = cert.value, cert.freq
     lo, hi = _span(s)
-    grid_max, peak = grid_peak(lambda w: direct_frf(s, w, output), lo, hi, n_grid=6000,
-                               extra=_poles(s))
     D = abs(float(np.asarray(g.D)[0, 0]))
-    peak = max(peak, D)
     w_ref = wpk if np.isfinite(wpk) else hi
     floor = float(_floor(s, [w_ref])[0])
-    # never below a dense-grid maximum (to the solves' accuracy) ...
+    ref_floor = max(floor, _pole_floor(s))
+    assert cert.converged
+    if ref_floor < 1e-5:
+        frf = (lambda w: direct_frf(s, w, output)) if ref_floor < 1e-11 else \
+            (lambda w: refined_frf(s, w, output))
+        grid_max, peak = grid_peak(frf, lo, hi, n_grid=6000, extra=_poles(s))
+    else:
+        grid_max, brackets = _grid_brackets(s, output, lo, hi, 6000, 0.05)
+        if np.isfinite(wpk):
+            brackets.append((wpk * (1 - 2e-4), wpk * (1 + 2e-4)))
+            # the value is attained: the exact response at the returned frequency
+            assert abs(val - abs(exact_frf(s, wpk, output))) <= 1e-12 * val
+        peak = max(val, exact_peak(s, output, brackets))
+    peak = max(peak, D)
+    # never below a dense-grid maximum (to the direct solves' accuracy) ...
     assert val >= grid_max * (1 - floor - 1e-12)
-    # ... within 1e-9 of the refined true peak where the data determine it that well
-    assert abs(val - peak) <= (1e-9 + floor) * peak, (val, peak, floor)
-    # ... and certified: no crossing of the level val (1 + 1e-6), one of val (1 - 1e-6)
+    # ... within 1e-9 of the true peak ...
+    assert abs(val - peak) <= 1e-9 * peak, (val, peak, floor)
+    # ... and certified: no crossing of the level working_value (1 + 1e-6) on the working
+    # realisation (the package's own test, and the test's), one of val (1 - 1e-6) where the
+    # working realisation resolves the peak that well
     work = modal_coordinates_ss(s, output)[0]
+    assert cert.certified
     if val > D * (1 + 1e-5):
-        assert not hamiltonian_has_crossing(work, val * (1 + 1e-6), rtol=1e-10)
+        assert not hamiltonian_has_crossing(work, cert.working_value * (1 + 1e-6), rtol=1e-10)
         if floor < 1e-9:     # the test itself can see the crossing just below the peak
             assert hamiltonian_has_crossing(work, val * (1 - 1e-6), rtol=1e-6)
 
@@ -176,6 +219,20 @@ def test_hsv_bounds_of_the_hankel_norm(spec, output):
     assert peak <= 2 * hsv.sum() * (1 + 1e-6)
 
 
+def _reference(s, output):
+    """``(frf, rel)``: the response a reduction's error is measured against, and its relative
+    accuracy. The reductions work on the model in scaled undamped-modal coordinates; where
+    direct solves of the data resolve the resonances to 1e-6 (100 eps cond(Z)) they are the
+    reference; elsewhere (a soft mode fully coupled to a 1e6 times stiffer one) the data
+    determine the soft resonance only to eps (omega_max / omega_min)^2 relative (the FRF
+    property bounds that distance) and the reference is the modal-coordinate model itself,
+    solved per frequency (its A is close to normal: a solve is accurate to ~1e-13 there)."""
+    if _pole_floor(s) < 1e-6:
+        return (lambda w: direct_frf(s, w, output)), _pole_floor(s)
+    work = modal_coordinates_ss(s, output)[0]
+    return (lambda w: _state_frf(work, w)), 1e-12
+
+
 @SUITE
 @given(systems, st.integers(1, 9))
 def test_balanced_truncation_error_between_sigma_and_bound(spec, order):
@@ -186,15 +243,12 @@ def test_balanced_truncation_error_between_sigma_and_bound(spec, order):
     # a split of (nearly) equal HSVs is not a valid truncation; an error below 1e-8 of the
     # largest HSV is below what double precision resolves beside the kept part
     assume(hsv[r - 1] > hsv[r] * (1 + 1e-6) and hsv[r] > 1e-8 * hsv[0])
-    # where two backward-stable solves of the data may differ by more than 1e-6 at a
-    # resonance (a soft mode fully coupled to a 1e6 times stiffer one), the true error is
-    # not known to the test: such systems are covered by the FRF and norm properties only
-    assume(_pole_floor(s) < 1e-6)
     bt = red.balanced_truncation(g, order=r)
     lo, hi = _span(s)
-    _, err = grid_peak(lambda w: direct_frf(s, w, "force") - frequency_response(bt.sys, w),
+    frf, acc = _reference(s, "force")
+    _, err = grid_peak(lambda w: frf(w) - _state_frf(bt.sys, w),
                        lo, hi, n_grid=2000, extra=_poles(s))
-    rel = 1e-6 + _pole_floor(s)
+    rel = 1e-6 + acc
     slack = 1e-9 * bt.hsv[0]           # HSVs carry an absolute error of order 1e-9 hsv_0
     assert bt.error == pytest.approx(err, rel=rel, abs=slack)
     assert bt.hsv[r] * (1 - rel) - slack <= err <= bt.bound * (1 + rel) + slack
@@ -216,14 +270,13 @@ def test_modal_truncation_error_is_eq31(spec, pick):
     rng = np.random.default_rng(pick)
     keep = np.flatnonzero(rng.random(mf.n_modes) < 0.5)
     assume(0 < keep.size < mf.n_modes)
-    assume(_pole_floor(s) < 1e-6)          # as in the balanced truncation property
     mt = red.modal_truncation(mf, keep)
     lo, hi = _span(s)
-    _, err = grid_peak(lambda w: direct_frf(s, w, "force") - _state_frf(mt.sys, w), lo, hi,
-                       n_grid=2000, extra=_poles(s))
-    _, gmax = grid_peak(lambda w: direct_frf(s, w, "force"), lo, hi, n_grid=2000,
-                        extra=_poles(s))
-    # absolute floor: the solves' accuracy on the whole response (a removed nearly
+    frf, acc = _reference(s, "force")
+    _, err = grid_peak(lambda w: frf(w) - _state_frf(mt.sys, w), lo, hi, n_grid=2000,
+                       extra=_poles(s))
+    _, gmax = grid_peak(frf, lo, hi, n_grid=2000, extra=_poles(s))
+    # absolute floor: the reference's accuracy on the whole response (a removed nearly
     # uncontrollable mode contributes less than that)
-    assert mt.error == pytest.approx(err, rel=1e-6 + _pole_floor(s), abs=_pole_floor(s) * gmax)
+    assert mt.error == pytest.approx(err, rel=1e-6 + acc, abs=max(acc, 1e-12) * gmax)
     assert mt.error <= mt.bound * (1 + 1e-9)
