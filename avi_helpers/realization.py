@@ -22,12 +22,13 @@ normal. The memory is dropped as soon as the model's matrices change.
 """
 
 from dataclasses import dataclass
-import warnings
 
 import control
 import numpy as np
 import scipy.linalg as sla
 
+from .lti import (block_eig, diagonal_balance, is_stable, register_response_evaluator,
+                  response_function, zeros)
 from .modal import MechanicalSystem, check_finite, mass_normalised_modes
 
 __all__ = ["first_order_ss", "modal_coordinates_ss", "second_order_source", "scale_states",
@@ -178,12 +179,6 @@ def modal_coordinates_ss(system, output="force"):
     return control.ss(A, B, C, D), T
 
 
-def is_stable(sys, margin=0.0):
-    """True if every pole of ``sys`` has real part below ``-margin``."""
-    A = np.asarray(sys.A)
-    return A.shape[0] == 0 or bool(np.linalg.eigvals(A).real.max() < -margin)
-
-
 def _siso(sys, who):
     if sys.ninputs != 1 or sys.noutputs != 1:
         raise ValueError(f"{who} handles SISO systems only, got {sys.noutputs}x{sys.ninputs}")
@@ -226,7 +221,7 @@ def frequency_response_function(sys, method="auto"):
         raise ValueError(f"method must be 'auto', 'solve' or 'modal', got {method!r}")
     src = second_order_source(sys)
     if src is None:
-        return _ss_frf_function(*working_realization(sys))
+        return response_function(*working_realization(sys))
     system, output = src
     omega, Phi, S, Ch, A = _modal_pieces(system)
     pq, pv = Phi.T @ system.q, Phi.T @ system.v
@@ -239,12 +234,12 @@ def frequency_response_function(sys, method="auto"):
     B = np.concatenate([np.zeros(n), pq])[:, None]
     eig = block_eig(A)
     zero = np.zeros((1, 1))
-    disp = _ss_frf_function(A, B, np.concatenate([pv / S, np.zeros(n)])[None, :], zero, eig)
+    disp = response_function(A, B, np.concatenate([pv / S, np.zeros(n)])[None, :], zero, eig)
     if output == "disp":
         return disp
     if output == "accel":
         return lambda w: -(np.asarray(w, dtype=float) ** 2) * disp(w)
-    sq = _ss_frf_function(A, B, np.concatenate([pq / S, np.zeros(n)])[None, :], zero, eig)
+    sq = response_function(A, B, np.concatenate([pq / S, np.zeros(n)])[None, :], zero, eig)
     return lambda w: 1.0 - (system.k + 1j * np.asarray(w, dtype=float) * system.c) * sq(w)
 
 
@@ -268,64 +263,6 @@ def _direct_frf(system, output, w):
     return -(w**2) * out if output == "accel" else out
 
 
-def _ss_frf_function(A, B, C, D, eig=None):
-    """``w -> D + C (i w I - A)^-1 B`` from one eigen-decomposition, in the form with the
-    smaller round-off bound at each frequency: the modal sum ``sum P_j(s)`` (each conjugate
-    pair one real second-order term), or, above the poles, ``CB / s + sum (P_j(s) - a_j / s)``,
-    whose ``1/s`` parts are summed exactly in ``CB`` (which the terms of the first form would
-    cancel, e.g. for a displacement output, where ``CB = 0``)."""
-    d0 = D[0, 0]
-    if A.shape[0] == 0:
-        return lambda w: np.full(np.shape(w), d0, dtype=complex)
-    lam, V = block_eig(A) if eig is None else eig
-    if not np.linalg.cond(V) < 1e6:
-        # the modal sum loses about cond(V) * eps relative: solve per frequency instead
-        eye = np.eye(A.shape[0])
-        return lambda w: np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0]
-                                   for x in np.atleast_1d(w)]) + d0
-    r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
-    used = np.zeros(lam.size, dtype=bool)
-    pairs = []
-    for i in range(lam.size - 1):
-        if not used[i] and lam[i].imag > 0 and lam[i + 1] == np.conj(lam[i]):
-            used[i] = used[i + 1] = True
-            pairs.append(i)
-    p = np.array(pairs, dtype=int)
-    # pair: (a1 s + a0) / (s^2 + b1 s + b0); single pole: r / (s - l)
-    rr = 0.5 * (r[p] + np.conj(r[p + 1]))
-    lp = lam[p]
-    a1, a0 = 2 * rr.real, -2 * (rr * np.conj(lp)).real
-    b1, b0 = -2 * lp.real, lp.real**2 + lp.imag**2
-    rs, ls = r[~used], lam[~used]
-    cb = float((C @ B)[0, 0])
-
-    def frf(w):
-        w = np.atleast_1d(np.asarray(w, dtype=float))
-        s = 1j * w
-        den = (b0[:, None] - (w**2)[None, :]) + 1j * b1[:, None] * w[None, :]
-        dens = s[None, :] - ls[:, None]
-        t_pair = (a1[:, None] * s[None, :] + a0[:, None]) / den
-        t_single = rs[:, None] / dens
-        out = d0 + t_pair.sum(axis=0) + t_single.sum(axis=0)
-        bound1 = np.abs(t_pair).sum(axis=0) + np.abs(t_single).sum(axis=0)
-        nz = w != 0
-        if np.any(nz):
-            sn = s[nz]
-            # P - a1/s = ((a0 - a1 b1) s - a1 b0) / (s (s^2 + b1 s + b0));
-            # r/(s-l) - r/s = r l / (s (s-l))
-            u_pair = ((a0 - a1 * b1)[:, None] * sn[None, :] - (a1 * b0)[:, None]) \
-                / (sn[None, :] * den[:, nz])
-            u_single = (rs * ls)[:, None] / (sn[None, :] * dens[:, nz])
-            form2 = cb / sn + u_pair.sum(axis=0) + u_single.sum(axis=0)
-            bound2 = abs(cb) / np.abs(sn) + np.abs(u_pair).sum(axis=0) \
-                + np.abs(u_single).sum(axis=0)
-            better = bound2 < bound1[nz]
-            out[np.flatnonzero(nz)[better]] = d0 + form2[better]
-        return out
-
-    return frf
-
-
 def _decoupled_frf_function(system, output, omega, pq, pv, cd):
     """``w ->`` eqs. (3), (8)-(10) summed mode by mode when the damping is diagonal in the
     undamped modes (proportional, to round-off): each term ``/(omega_r^2 - w^2 + i w c_r)``
@@ -343,37 +280,6 @@ def _decoupled_frf_function(system, output, omega, pq, pv, cd):
     return frf
 
 
-def block_eig(A):
-    """Eigenvalues and right eigenvectors of ``A``, block by block.
-
-    The states are split into the connected components of the graph of ``A``'s non-zero
-    entries (decoupled subsystems: the modes of a proportionally damped structure in modal
-    coordinates, the two parts of a difference system, ...) and each block is decomposed on
-    its own, so that each eigenvalue carries an error relative to its own block's norm,
-    not to the largest one.
-    """
-    from scipy.sparse.csgraph import connected_components
-
-    A = np.asarray(A, dtype=float)
-    n = A.shape[0]
-    if n == 0:
-        return np.zeros(0, dtype=complex), np.zeros((0, 0), dtype=complex)
-    ncomp, label = connected_components(A != 0, directed=False)
-    if ncomp == 1:
-        return np.linalg.eig(A)
-    lam = np.zeros(n, dtype=complex)
-    V = np.zeros((n, n), dtype=complex)
-    pos = 0
-    for c in range(ncomp):
-        idx = np.flatnonzero(label == c)
-        lc, Vc = np.linalg.eig(A[np.ix_(idx, idx)])
-        cols = np.arange(pos, pos + idx.size)
-        lam[cols] = lc
-        V[np.ix_(idx, cols)] = Vc
-        pos += idx.size
-    return lam, V
-
-
 def working_realization(sys, with_transform=False):
     """``(A, B, C, D)`` of a realisation of ``sys`` fit for eigen-decompositions (and the
     transform ``x_sys = T x_work`` if asked): the scaled modal coordinates of a model from
@@ -387,14 +293,8 @@ def working_realization(sys, with_transform=False):
             T = T / scale[:, None]
         mats = tuple(np.asarray(m, dtype=float) for m in (work.A, work.B, work.C, work.D))
         return (mats, T) if with_transform else mats
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    if A.shape[0] == 0:
-        d = np.ones(0)
-    else:
-        # diagonal balancing in powers of 2 (exact): the states [x, x'] of a structural model
-        # differ in size by about its highest natural frequency
-        _, (d, _) = sla.matrix_balance(A, permute=False, separate=True)
-        A, B, C = A * (1.0 / d)[:, None] * d[None, :], B / d[:, None], C * d[None, :]
+    D = np.asarray(sys.D, dtype=float)
+    A, B, C, d = diagonal_balance(sys.A, sys.B, sys.C)
     return ((A, B, C, D), np.diag(d)) if with_transform else (A, B, C, D)
 
 
@@ -601,14 +501,6 @@ class ModalForm:
         return real + 1j * imag + (self.D if with_d else 0.0)
 
 
-def zeros(sys):
-    """Transmission zeros of a SISO state-space system (slycot ``ab08nd`` via python-control)."""
-    _siso(sys, "zeros")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return np.asarray(control.zeros(sys), dtype=complex)
-
-
 def pole_zero_distance(sys):
     """How closely each pole of ``sys`` is cancelled by a zero (Remark 4, Fig. 10).
 
@@ -628,3 +520,15 @@ def pole_zero_distance(sys):
         return p, np.full(p.shape, np.inf)
     d = np.abs(p[:, None] - z[None, :]).min(axis=1) / np.abs(p)
     return p, d
+
+
+def _structured_response(sys):
+    """The structure-aware evaluation of :func:`frequency_response_function` for a model from
+    :func:`first_order_ss`, None for any other system (registered with the LTI layer, so that
+    :func:`avi_helpers.lti.freqresp` evaluates such a model from M, C and K too)."""
+    if second_order_source(sys) is None:
+        return None
+    return frequency_response_function(sys)
+
+
+register_response_evaluator(_structured_response)

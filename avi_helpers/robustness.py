@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .design import cancellation_distances
+from .controllers import cancellation_distances
 from .lti import (as_siso as _as_ss, freqresp, lft, matrices as _mats, negate as _negate,
                   state_space as _ss)
 from .reduction import hinf_norm

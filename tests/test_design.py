@@ -4,21 +4,22 @@ import numpy as np
 import pytest
 
 from avi_helpers import design as d
+from avi_helpers import lti
 from avi_helpers.reduction import hinf_norm
 
 
 def _mode(f_hz, zeta, residue):
     """A force-like modal term ``-residue w^2 (1 + zeta s / w) / (s^2 + 2 zeta w s + w^2)``."""
     w = 2 * np.pi * f_hz
-    return d._ss([[0.0, 1.0], [-w * w, -2 * zeta * w]], [[0.0], [1.0]],
+    return lti.state_space([[0.0, 1.0], [-w * w, -2 * zeta * w]], [[0.0], [1.0]],
                  [[-residue * w * w, -residue * zeta * w]], [[0.0]])
 
 
 def surrogate_plant():
     """G = 1 + lightly damped modes at 4-9 Hz and 80 Hz (the shape of the paper's G)."""
-    G = d._ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
+    G = lti.state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
     for f, z, r in [(4.1, 0.06, 0.6), (7.4, 0.026, 0.3), (9.1, 0.014, 0.2), (80.0, 0.08, 0.05)]:
-        G = d._parallel(G, _mode(f, z, r))
+        G = lti.parallel(G, _mode(f, z, r))
     return G
 
 
@@ -76,7 +77,7 @@ def test_v_weight_poles_zeros(G):
     (lambda: d.shelf(float("nan"), 1, 1), "f_corner_hz"),
     (lambda: d.v_weight([1 + 2j]), "stable upper-half-plane"),
     (lambda: d.v_weight([-0.5 + 2j], zeta_factor=10), "damping of M"),
-    (lambda: d.lowest_modes(d._ss([[-1.0]], [[1.0]], [[1.0]], [[1.0]]), 1), "complex pole pairs"),
+    (lambda: d.lowest_modes(lti.state_space([[-1.0]], [[1.0]], [[1.0]], [[1.0]]), 1), "complex pole pairs"),
 ])
 def test_bad_inputs_raise(call, match):
     with pytest.raises(ValueError, match=match):
@@ -91,7 +92,7 @@ def test_generalized_plant_closed_loop_equals_direct(G, V, on_plant):
     that has nothing to do with the synthesis (and for the synthesised one)."""
     P = d.generalized_plant(G, W1, W2, V, v_on_plant_states=on_plant)
     assert P.v_on_plant_states is on_plant
-    F_any = d._ss([[-300.0, 0.0], [0.0, -2000.0]], [[1.0], [1.0]], [[400.0, -900.0]], [[0.7]])
+    F_any = lti.state_space([[-300.0, 0.0], [0.0, -2000.0]], [[1.0], [1.0]], [[400.0, -900.0]], [[0.7]])
     for F in (F_any, d.synthesize(P).F):
         cl = P.closed_loop(F)
         h = np.array([d.freqresp(cl[i, 0], W_RAD) for i in range(2)])
@@ -114,18 +115,18 @@ def test_v_on_plant_states_is_minimal(G, V):
 
 
 def test_refuses_ill_posed(G, V):
-    W_sp = d._ss([[-10.0]], [[1.0]], [[10.0]], [[0.0]])        # strictly proper
+    W_sp = lti.state_space([[-10.0]], [[1.0]], [[10.0]], [[0.0]])        # strictly proper
     # with G biproper, D12 = [W1(inf) G(inf); W2(inf)]: both weights strictly proper
     d.generalized_plant(G, W1, W_sp, V)
     with pytest.raises(ValueError, match="D12"):
         d.generalized_plant(G, W_sp, W_sp, V)
-    V_sp = d._ss([[-10.0]], [[1.0]], [[10.0]], [[0.0]])
+    V_sp = lti.state_space([[-10.0]], [[1.0]], [[10.0]], [[0.0]])
     with pytest.raises(ValueError, match="D21"):
         d.generalized_plant(G, W1, W2, V_sp, v_on_plant_states=False)
-    W1_int = d._ss([[0.0]], [[1.0]], [[1.0]], [[1.0]])          # an integrator: not detectable
+    W1_int = lti.state_space([[0.0]], [[1.0]], [[1.0]], [[1.0]])          # an integrator: not detectable
     with pytest.raises(ValueError, match="detectable"):
         d.generalized_plant(G, W1_int, W2, V)
-    G_bad = d._parallel(G, d._ss([[0.5]], [[0.0]], [[1.0]], [[0.0]]))   # unreachable unstable
+    G_bad = lti.parallel(G, lti.state_space([[0.5]], [[0.0]], [[1.0]], [[0.0]]))   # unreachable unstable
     with pytest.raises(ValueError, match="stabilisable"):
         d.generalized_plant(G_bad, W1, W2, 1.0)
     with pytest.raises(ValueError, match="not a pole of G"):
@@ -135,7 +136,7 @@ def test_refuses_ill_posed(G, V):
     with pytest.raises(ValueError, match="v_on_plant_states"):
         d.generalized_plant(G, W1, W2, V, v_on_plant_states="yes")
     with pytest.raises(ValueError, match="SISO"):
-        d.generalized_plant(d._ss([[-1.0]], [[1.0, 1.0]], [[1.0]], [[1.0, 0.0]]), W1, W2)
+        d.generalized_plant(lti.state_space([[-1.0]], [[1.0, 1.0]], [[1.0]], [[1.0, 0.0]]), W1, W2)
 
 
 # ---------------------------------------------------------------------------------- synthesis
@@ -145,7 +146,7 @@ def test_synthesis_closed_form_gamma(a, b, w1, w2):
     """G = (s + a)/(s + b), constant weights, V = 1: at each frequency the best complex
     controller value gives w1 w2 / sqrt(w1^2 |G|^2 + w2^2), largest where |G| is smallest
     (|G(0)| = a/b), and F = L/G with a constant L attains it; so the optimum is known."""
-    G = d._ss([[-b]], [[1.0]], [[a - b]], [[1.0]])
+    G = lti.state_space([[-b]], [[1.0]], [[a - b]], [[1.0]])
     gamma_exact = w1 * w2 / np.sqrt(w1 ** 2 * (a / b) ** 2 + w2 ** 2)
     P = d.generalized_plant(G, w1, w2, 1.0)
     r = d.synthesize(P, rtol=1e-5, gamma_factor=1.0)
@@ -172,7 +173,7 @@ def test_synthesis_verified_on_lightly_damped_plant(G, V, design_v):
 
 def test_synthesis_badly_scaled():
     """Frequencies spanning 1 Hz to 2 kHz (in rad/s): the time scaling keeps the solver sane."""
-    G = d._parallel(surrogate_plant(), _mode(1400.0, 0.1, 0.3))
+    G = lti.parallel(surrogate_plant(), _mode(1400.0, 0.1, 0.3))
     P = d.generalized_plant(G, d.band_weight(30, 200, 0.3, 10, 0.3, 3),
                             d.band_weight(10, 400, 20, 0.5, 20, 3), d.v_weight(d.lowest_modes(G)))
     r1 = d.synthesize(P)
@@ -208,7 +209,7 @@ def test_stable_unstable_split_and_unstable_modes_kept():
     rng = np.random.default_rng(0)
     A = np.diag([-1.0, -5.0, -40.0, -300.0, 2.0])
     A[0, 4] = 3.0
-    F = d._ss(A, rng.normal(size=(5, 1)), rng.normal(size=(1, 5)), [[0.3]])
+    F = lti.state_space(A, rng.normal(size=(5, 1)), rng.normal(size=(1, 5)), [[0.3]])
     Fs, Fu = d.stable_unstable_split(F)
     assert Fs.nstates == 4 and Fu.nstates == 1
     assert np.allclose(np.linalg.eigvals(Fu.A), [2.0])
@@ -255,13 +256,13 @@ def test_refuses_imaginary_axis_zeros(G):
     """(A3)/(A4): a zero on the imaginary axis of u -> z or of w -> y makes the problem ill-posed."""
     w0 = 2 * np.pi * 50.0
     notch_A = [[0.0, 1.0], [-w0 ** 2, -2 * 0.3 * w0]]
-    notch = d._ss(notch_A, [[0.0], [1.0]], [[0.0, -2 * 0.3 * w0]], [[1.0]])   # (s^2 + w0^2)/(...)
+    notch = lti.state_space(notch_A, [[0.0], [1.0]], [[0.0, -2 * 0.3 * w0]], [[1.0]])   # (s^2 + w0^2)/(...)
     assert abs(d.freqresp(notch, np.array([w0]))[0]) < 1e-9
     with pytest.raises(ValueError, match=r"\(A4\)"):
         d.generalized_plant(G, W1, W2, notch, v_on_plant_states=False)
-    G_notch = d._series(G, notch)
+    G_notch = lti.series(G, notch)
     with pytest.raises(ValueError, match=r"\(A3\)"):
-        d.generalized_plant(G_notch, W1, d._series(W2, notch), 1.0)
+        d.generalized_plant(G_notch, W1, lti.series(W2, notch), 1.0)
 
 
 def test_synthesis_closed_form_gamma_with_v():
@@ -270,7 +271,7 @@ def test_synthesis_closed_form_gamma_with_v():
     gamma_opt = ||V||_inf w1 w2 / sqrt(w1^2 + w2^2)."""
     w1, w2 = 4.0, 1.5
     V = d.v_weight([2 * np.pi * 7.0 * (-0.03 + 1j * np.sqrt(1 - 0.03 ** 2))], zeta_factor=3.0)
-    G = d._ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
+    G = lti.state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
     P = d.generalized_plant(G, w1, w2, V)
     assert not P.v_on_plant_states                 # G has no states to carry V
     gamma_exact = hinf_norm(V.sys, tol=1e-12) * w1 * w2 / np.hypot(w1, w2)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from avi_helpers import design as d
+from avi_helpers import lti
 from avi_helpers import robustness as rb
 from avi_helpers.reduction import hinf_norm
 
@@ -12,13 +13,13 @@ W = 2 * np.pi * np.geomspace(0.1, 1e4, 500)
 
 def _tf1(num_s, num_0, den_0):
     """``(num_s s + num_0)/(s + den_0)`` as a one-state system."""
-    return d._ss([[-den_0]], [[1.0]], [[num_0 - num_s * den_0]], [[num_s]])
+    return lti.state_space([[-den_0]], [[1.0]], [[num_0 - num_s * den_0]], [[num_s]])
 
 
 @pytest.fixture(scope="module")
 def loop():
-    G = d._parallel(_tf1(1.0, 5.0, 50.0),
-                    d._ss([[0.0, 1.0], [-400.0 ** 2, -8.0]], [[0.0], [1.0]], [[2e4, 0.0]],
+    G = lti.parallel(_tf1(1.0, 5.0, 50.0),
+                    lti.state_space([[0.0, 1.0], [-400.0 ** 2, -8.0]], [[0.0], [1.0]], [[2e4, 0.0]],
                           [[0.0]]))
     F = _tf1(3.0, 600.0, 100.0)
     return G, F
@@ -37,20 +38,20 @@ def test_closed_loop_maps_match_formulas(loop):
 
 
 def test_closed_loop_poles_and_stability():
-    G = d._ss([[1.0]], [[1.0]], [[1.0]], [[0.0]])              # 1/(s - 1)
+    G = lti.state_space([[1.0]], [[1.0]], [[1.0]], [[0.0]])              # 1/(s - 1)
     assert np.allclose(rb.closed_loop_poles(G, 2.0), [-1.0])    # 1/(s - 1 + 2)
     assert rb.is_closed_loop_stable(G, 2.0)
     assert not rb.is_closed_loop_stable(G, 0.5)
     assert not rb.is_closed_loop_stable(G, 2.0, margin=1.5)
     # an unstable hidden mode of the controller is not hidden from the closed-loop poles
-    F_hidden = d._ss([[-10.0, 0.0], [0.0, 3.0]], [[1.0], [0.0]], [[0.0, 1.0]], [[2.0]])
+    F_hidden = lti.state_space([[-10.0, 0.0], [0.0, 3.0]], [[1.0], [0.0]], [[0.0, 1.0]], [[2.0]])
     assert not rb.is_closed_loop_stable(G, F_hidden)
 
 
 def test_relative_error_sign_and_robust_stability(loop):
     G, F = loop
     delta = 0.3
-    G0 = d._ss(G.A, G.B, (1 + delta) * np.asarray(G.C), (1 + delta) * np.asarray(G.D))
+    G0 = lti.state_space(G.A, G.B, (1 + delta) * np.asarray(G.C), (1 + delta) * np.asarray(G.D))
     assert np.allclose(rb.relative_error(G0, G, W), delta)
     out = rb.robust_stability(G0, G, F, W)
     t_grid = np.abs(d.freqresp(rb.closed_loop(G, F).T, W)).max()
@@ -63,25 +64,25 @@ def test_relative_error_sign_and_robust_stability(loop):
     if out["eq44"]:
         assert out["closed_loop_stable_true"]
     big = 1.5 / (delta * t_peak) * delta
-    G_big = d._ss(G.A, G.B, (1 + big) * np.asarray(G.C), (1 + big) * np.asarray(G.D))
+    G_big = lti.state_space(G.A, G.B, (1 + big) * np.asarray(G.C), (1 + big) * np.asarray(G.D))
     assert not rb.robust_stability(G_big, G, F, W)["eq44"]
     with pytest.raises(ValueError, match="does not stabilise"):
-        rb.robust_stability(G0, d._ss([[1.0]], [[1.0]], [[1.0]], [[0.0]]), 0.1, W)
+        rb.robust_stability(G0, lti.state_space([[1.0]], [[1.0]], [[1.0]], [[0.0]]), 0.1, W)
 
 
 def test_performance_degradation_identity(loop):
     G, F = loop
-    G0 = d._parallel(G, d._ss([[-30.0, 900.0], [-900.0, -30.0]], [[0.0], [1.0]], [[0.0, 40.0]],
+    G0 = lti.parallel(G, lti.state_space([[-30.0, 900.0], [-900.0, -30.0]], [[0.0], [1.0]], [[0.0, 40.0]],
                               [[0.0]]))
     s0, s, dz = rb.performance_degradation(G0, G, F, W)
     assert np.allclose(dz, s0 / s - 1, atol=1e-12)
 
 
 def test_spec_metrics_without_control():
-    G = d._ss([[-10.0]], [[1.0]], [[5.0]], [[1.0]])
+    G = lti.state_space([[-10.0]], [[1.0]], [[5.0]], [[1.0]])
     f = np.geomspace(1, 2000, 300)
     spec = {"band_hz": [30, 200], "sf_low_f_hz": 10, "outband_hz": [15, 400]}
-    m = rb.spec_metrics(G, d._ss([[-1.0]], [[1.0]], [[0.0]], [[0.0]]), f, spec)
+    m = rb.spec_metrics(G, lti.state_space([[-1.0]], [[1.0]], [[0.0]], [[0.0]]), f, spec)
     assert m["stable"]
     assert m["s_band_max_db"] == pytest.approx(0.0, abs=1e-9)
     assert m["s_peak_db"] == pytest.approx(0.0, abs=1e-9)
