@@ -49,8 +49,8 @@ def refused(path, match, where=None, **kw):
         load_model(path, **kw)
     err = exc.value
     assert str(err).startswith(str(where or path) + ": "), str(err)
-    # the error is raised in model_io, not deep inside numpy / scipy, and hides no chain
-    assert Path(str(exc.traceback[-1].path)).name == "model_io.py"
+    # the error is raised in the model_io package, not deep inside numpy / scipy, and hides no chain
+    assert Path(str(exc.traceback[-1].path)).parent.name == "model_io"
     assert err.__cause__ is None
     return err
 
