@@ -10,7 +10,8 @@ import scipy.linalg as sla
 
 from ..reduction import balanced_truncation, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
-from . import build_engine_model, plain, set_value
+from .model import build_engine_model
+from .parameters import plain, set_value
 
 __all__ = ["frf", "max_rel_diff", "damping_shares", "feasible_order", "select_dominant_modes", "mode_direction",
            "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
