@@ -8,7 +8,7 @@ import pytest
 
 from avi_helpers import robustness as rob
 from avi_helpers import uncertainty as unc
-from avi_helpers.design import freqresp
+from avi_helpers.lti import freqresp
 from avi_helpers.realization import first_order_ss
 
 
