@@ -1,6 +1,6 @@
 """Closed-loop maps and robustness to the neglected flexibility, Sec. 4.2 of the paper.
 
-Conventions as in :mod:`avi_helpers.design`: ``u = -F y``, ``y = G u + w``, so that
+Conventions as in :mod:`avi_helpers.synthesis`: ``u = -F y``, ``y = G u + w``, so that
 
 * ``S = (1 + G F)^-1`` (eq. (39)), ``T = G F S``, and ``S F`` is the map from the output
   disturbance ``w`` to the computed plant input (up to the sign of ``u = -F y``);
@@ -22,8 +22,7 @@ import control
 import numpy as np
 
 from .controllers import cancellation_distances
-from .lti import (as_siso as _as_ss, freqresp, lft, matrices as _mats, negate as _negate,
-                  state_space as _ss)
+from .lti import as_siso, freqresp, lft, matrices, negate, state_space
 from .reduction import hinf_norm
 
 __all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_stable",
@@ -33,12 +32,12 @@ __all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_sta
 
 def _feedback_plant(G):
     """``[w, u] -> [y, u, y]`` for ``y = G u + w`` (closed with ``u = K y`` by :func:`lft`)."""
-    Ag, Bg, Cg, Dg = _mats(_as_ss(G, "G"))
+    Ag, Bg, Cg, Dg = matrices(as_siso(G, "G"))
     n = Ag.shape[0]
     B = np.hstack([np.zeros((n, 1)), Bg])
     C = np.vstack([Cg, np.zeros((1, n)), Cg])
     D = np.array([[1.0, Dg[0, 0]], [0.0, 1.0], [1.0, Dg[0, 0]]])
-    return _ss(Ag, B, C, D)
+    return state_space(Ag, B, C, D)
 
 
 @dataclass
@@ -72,11 +71,11 @@ def closed_loop(G, F, margin=0.0):
     Internal stability of the loop equals stability of these poles when neither realisation
     has unstable hidden modes.
     """
-    cl = lft(_feedback_plant(G), _negate(_as_ss(F, "F")))
-    A, B, C, D = _mats(cl)
-    S = _ss(A, B, C[:1], D[:1])
-    SF = _ss(A, B, -C[1:2], -D[1:2])
-    T = _ss(A, B, -C[:1], 1.0 - D[:1])
+    cl = lft(_feedback_plant(G), negate(as_siso(F, "F")))
+    A, B, C, D = matrices(cl)
+    S = state_space(A, B, C[:1], D[:1])
+    SF = state_space(A, B, -C[1:2], -D[1:2])
+    T = state_space(A, B, -C[:1], 1.0 - D[:1])
     lam = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
     stable = bool(lam.size == 0 or lam.real.max() < -margin)
     return ClosedLoop(S=S, SF=SF, T=T, poles=lam, stable=stable)
@@ -151,15 +150,15 @@ def robust_stability(G0, G, F, w_rad, delta_u=0.0):
     du = np.broadcast_to(np.abs(np.asarray(delta_u, dtype=float)), delta.shape)
     margin = 100.0 * (1.0 / np.abs(t) - np.abs(delta) - du)
     # (G0 - G) F S as one state-space system: G0 - G in parallel, then F S
-    A0, B0, C0, D0 = _mats(_as_ss(G0, "G0"))
-    Ag, Bg, Cg, Dg = _mats(_as_ss(G, "G"))
+    A0, B0, C0, D0 = matrices(as_siso(G0, "G0"))
+    Ag, Bg, Cg, Dg = matrices(as_siso(G, "G"))
     n0, ng = A0.shape[0], Ag.shape[0]
-    dG = _ss(np.block([[A0, np.zeros((n0, ng))], [np.zeros((ng, n0)), Ag]]),
+    dG = state_space(np.block([[A0, np.zeros((n0, ng))], [np.zeros((ng, n0)), Ag]]),
              np.vstack([B0, Bg]), np.hstack([C0, -Cg]), D0 - Dg)
-    Ad, Bd, Cd, Dd = _mats(dG)
-    As, Bs, Cs, Ds = _mats(cl.SF)
+    Ad, Bd, Cd, Dd = matrices(dG)
+    As, Bs, Cs, Ds = matrices(cl.SF)
     nd, ns = Ad.shape[0], As.shape[0]
-    dt = _ss(np.block([[As, np.zeros((ns, nd))], [Bd @ Cs, Ad]]), np.vstack([Bs, Bd @ Ds]),
+    dt = state_space(np.block([[As, np.zeros((ns, nd))], [Bd @ Cs, Ad]]), np.vstack([Bs, Bd @ Ds]),
              np.hstack([Dd @ Cs, Cd]), Dd @ Ds)
     dtn = hinf_norm(dt, tol=1e-8)
     true_stable = is_closed_loop_stable(G0, F)
@@ -263,12 +262,12 @@ def delta_system(G0, G):
     design model ``G`` is minimum-phase (and ``G0`` stable), the premise under which (44) is
     the robust-stability condition for the perturbation set of eq. (43).
     """
-    A, B, C, D = _mats(_as_ss(G, "G"))
-    A0, B0, C0, D0 = _mats(_as_ss(G0, "G0"))
+    A, B, C, D = matrices(as_siso(G, "G"))
+    A0, B0, C0, D0 = matrices(as_siso(G0, "G0"))
     if D[0, 0] == 0:
         raise ValueError("G has zero feedthrough: G^-1 is improper")
     di = 1.0 / D[0, 0]
     Ai, Bi, Ci, Di = A - B @ C * di, B * di, -C * di, np.array([[di]])
     n, n0 = A.shape[0], A0.shape[0]
     Ae = np.block([[A0, np.zeros((n0, n))], [Bi @ C0, Ai]])
-    return _ss(Ae, np.vstack([B0, Bi @ D0]), np.hstack([Di @ C0, Ci]), Di @ D0 - 1.0)
+    return state_space(Ae, np.vstack([B0, Bi @ D0]), np.hstack([Di @ C0, Ci]), Di @ D0 - 1.0)
