@@ -21,10 +21,7 @@ MAX_LINES = 600
 configuration.configure()          # import-linter's settings (what its command line does first)
 
 #: Modules allowed above MAX_LINES, each with its current length as a cap and the reason.
-LONG_MODULES = {
-    "avi_helpers/reduction.py": (744, "holds the H-infinity norm beside the Gramians and the "
-                                      "truncations until the norms move into their own module"),
-}
+LONG_MODULES = {}
 
 
 def test_import_contracts_are_kept(capsys):

@@ -59,7 +59,7 @@ def test_tustin_agrees_with_scipy_bilinear(controller):
     k = _k(fs, FP)
     # scipy's bilinear map is s = (2/dt)(z - 1)/(z + 1): with dt = 2/k it is the prewarped one
     Ad, Bd, Cd, Dd, _ = sig.cont2discrete(matrices(controller), 2.0 / k, method="bilinear")
-    ref = xp._discrete_ss(Ad, Bd, Cd, Dd, 1 / fs)
+    ref = xp.discrete_state_space(Ad, Bd, Cd, Dd, 1 / fs)
     f = np.geomspace(1, 3900, 200)
     np.testing.assert_allclose(xp.discrete_freqresp(xp.tustin(controller, fs, FP), f),
                                xp.discrete_freqresp(ref, f), rtol=1e-9)
@@ -142,7 +142,7 @@ def test_discrete_poles_approach_the_continuous_ones(plant, controller):
 def test_discrete_hinf_norm_of_a_resonance():
     # H(z) = 1 / (1 - 2 r cos(t) z^-1 + r^2 z^-2): peak near the pole angle, checked on a fine grid
     r, t, fs = 0.9995, 0.01, 1000.0
-    Fd = xp._discrete_ss([[2 * r * np.cos(t), -r * r], [1.0, 0.0]], [[1.0], [0.0]],
+    Fd = xp.discrete_state_space([[2 * r * np.cos(t), -r * r], [1.0, 0.0]], [[1.0], [0.0]],
                          [[2 * r * np.cos(t), -r * r]], [[1.0]], 1 / fs)
     val, f = xp.discrete_hinf_norm(Fd)
     f_pole = t * fs / (2 * np.pi)
@@ -151,7 +151,7 @@ def test_discrete_hinf_norm_of_a_resonance():
     assert val == pytest.approx(np.abs(h).max(), rel=1e-8)
     assert f == pytest.approx(fg[np.argmax(np.abs(h))], abs=1e-4)
     with pytest.raises(ValueError, match="not stable"):
-        xp.discrete_hinf_norm(xp._discrete_ss([[1.01]], [[1.0]], [[1.0]], [[0.0]], 1e-3))
+        xp.discrete_hinf_norm(xp.discrete_state_space([[1.01]], [[1.0]], [[1.0]], [[0.0]], 1e-3))
 
 
 # ----------------------------------------------------------------------------------- sections
@@ -290,7 +290,7 @@ def test_export_and_load_round_trip(plant, controller, tmp_path):
     assert json.loads(str(m["meta_json"][0]))["output"]["name"] == "actuator force"
     assert str(m["meta"]["convention"][0, 0][0]) == xp.CONVENTION
     with np.load(e.paths["npz"], allow_pickle=False) as z:       # readable without pickle
-        assert set(z.files) == set(xp._NPZ_KEYS)
+        assert set(z.files) == set(xp.NPZ_KEYS)
 
 
 def test_loader_errors(tmp_path):
