@@ -1,15 +1,29 @@
 """Drive JupyterLab in a real headless Chromium: the engine of ``test_lab_browser.py``.
 
-Run as a script (``python tests/lab_driver.py REPORT.json [NOTEBOOK ...]``) in a process of its
-own, so that Playwright's event loop never shares a process with the test runner. It starts a
-JupyterLab server on 127.0.0.1 on a copy of ``notebooks/`` (nothing a run saves touches the
-repository; interactive outputs go to the copy's folder), opens each notebook, runs all cells
-through the UI and writes what it saw to the report: the prompts, stderr/error outputs, figure
-count, page errors, and for notebook 04 (its sliders switched on) whether moving a slider
-redrew the figure. Exit status 0 when the report was written, 2 when the browser or the
-server could not be started (the report then says why).
+Run as a script in a process of its own (so that Playwright's event loop never shares a
+process with the test runner)::
+
+    python tests/lab_driver.py REPORT.json [--root DIR] [--full] [NOTEBOOK ...]
+
+It launches Debian's Chromium (``AVI_REPRO_CHROMIUM``, default ``/usr/bin/chromium``) first,
+so that a browser that cannot start is reported at once, then starts a JupyterLab server on
+127.0.0.1 on a copy of ``notebooks/`` (nothing a run saves touches the repository; interactive
+outputs go to the copy's folder) and, in ONE page and a workspace of its own, opens each
+notebook in turn, runs all cells through JupyterLab's own command and records what the
+notebook's model holds: execution counts, error and stderr outputs, figures (as rendered in
+the page), page errors; for notebook 04 (its sliders switched on) whether moving a slider
+redrew the figure. After each notebook its kernel is shut down and its tab closed, so the
+next notebook runs alone.
+
+Copies of notebooks 04 and 05 run with ``quick = True`` (the smallest search scopes; every
+code path still runs) unless ``--full`` is given: the browser test checks that JupyterLab
+runs the notebooks, the numbers are checked by the headless runs.
+
+Exit status 0 when the report was written, 2 when the browser or the server could not be
+started (the report then says why).
 """
 
+import argparse
 import json
 import os
 import re
@@ -27,11 +41,25 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 NOTEBOOKS_DIR = REPO / "notebooks"
 CHROMIUM = os.environ.get("AVI_REPRO_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  "--disable-renderer-backgrounding", "--disable-background-timer-throttling",
-                 "--disable-backgrounding-occluded-windows"]
-RUN_TIMEOUT_S = 420
+                 "--disable-backgrounding-occluded-windows", "--disable-dev-shm-usage"]
+#: Longest time one notebook may take through the UI before it counts as stalled (s).
+RUN_TIMEOUT_S = float(os.environ.get("AVI_REPRO_LAB_TIMEOUT", "300"))
+#: Notebooks run at once, each in its own kernel and tab (they are independent).
+JOBS = int(os.environ.get("AVI_REPRO_LAB_JOBS", "2"))
+#: Notebooks whose copy runs with ``quick = True`` unless ``--full``.
+QUICK = ("04_", "05_")
+
+#: JupyterLab settings for the test: no autosave (the driver owns the files), every cell
+#: attached to the page (figures are counted in the page), no news or update checks.
+LAB_SETTINGS = {
+    "@jupyterlab/docmanager-extension/plugin.jupyterlab-settings": {"autosave": False},
+    "@jupyterlab/notebook-extension/tracker.jupyterlab-settings": {"windowingMode": "none"},
+    "@jupyterlab/apputils-extension/notification.jupyterlab-settings":
+        {"fetchNews": "false", "checkForUpdates": False},
+}
 
 
 def _free_port():
@@ -40,101 +68,204 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _switch_on_widgets(path):
+def set_parameters(path, **values):
+    """Rewrite ``name = ...`` lines of a notebook copy's parameters cell; return what changed."""
     nb = json.loads(path.read_text())
-    cell = nb["cells"][2]
-    src = "".join(cell["source"])
-    new = re.sub(r"^interactive = False", "interactive = True ", src, flags=re.M)
-    assert new != src, "notebook 04's parameters cell has no `interactive = False` line"
-    cell["source"] = new.splitlines(keepends=True)
+    cells = [c for c in nb["cells"] if "parameters" in c.get("metadata", {}).get("tags", [])]
+    if len(cells) != 1:
+        raise ValueError(f"{path.name}: expected one cell tagged 'parameters', found {len(cells)}")
+    src, changed = "".join(cells[0]["source"]), {}
+    for name, value in values.items():
+        new = re.sub(rf"^{name}(\s*)=\s*[^#\n]*?(\s*)(#|$)", rf"{name}\1= {value!r}\2\3", src,
+                     count=1, flags=re.M)
+        if new == src:                      # no such line, or already this value
+            continue
+        changed[name], src = value, new
+    cells[0]["source"] = src.splitlines(keepends=True)
     path.write_text(json.dumps(nb, indent=1))
+    return changed
 
 
-_STATE_JS = """() => {
-  const nb = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook');
-  if (!nb) return null;
-  const prompts = [...nb.querySelectorAll('.jp-CodeCell .jp-InputPrompt')].map(p => p.textContent.trim());
-  const status = document.querySelector('.jp-Notebook-ExecutionIndicator');
-  return {prompts,
-          busy: status ? status.getAttribute('data-status') : null,
-          stderr: [...nb.querySelectorAll('[data-mime-type="application/vnd.jupyter.stderr"]')]
-                  .map(e => e.textContent.slice(0, 400)),
-          images: nb.querySelectorAll('.jp-RenderedImage img').length,
-          sliders: nb.querySelectorAll('.widget-slider, .jupyter-widget-slider').length};
+# -- JavaScript run in the page (window.jupyterapp is exposed by --expose-app-in-browser) --
+
+_FIND = """const app = window.jupyterapp;
+  const panel = app ? [...app.shell.widgets('main')].find(w => w.context && w.context.path === name) : null;"""
+
+_OPEN_JS = """async (name) => {
+  const app = window.jupyterapp;
+  window.__avi = window.__avi || {};
+  window.__avi[name] = {done: false, ok: null, error: null};
+  const panel = await app.commands.execute('docmanager:open', {path: name, factory: 'Notebook', activate: false});
+  await panel.context.ready;
+  return panel.id;
 }"""
 
+_READY_JS = """(name) => { %s
+  if (!panel) return 'no panel';
+  const k = panel.sessionContext.session && panel.sessionContext.session.kernel;
+  if (!panel.sessionContext.isReady || !k) return 'no kernel';
+  return k.status === 'idle' ? 'ready' : 'kernel ' + k.status;
+}""" % _FIND
 
-def _wait_js(page, js, timeout_s, arg=None, what="a condition"):
-    """Poll ``js`` (a function of ``arg``) in the page until it is truthy."""
-    t0 = time.monotonic()
+# widgetId names the notebook the command acts on, whichever tab is current
+_RUN_JS = """(name) => { %s
+  app.commands.execute('notebook:run-all-cells', {widgetId: panel.id, activate: false}).then(
+    ok => { window.__avi[name].done = true; window.__avi[name].ok = ok; },
+    err => { window.__avi[name].done = true; window.__avi[name].error = String(err); });
+  return true;
+}""" % _FIND
+
+_STATE_JS = """(name) => { %s
+  if (!panel) return null;
+  const cells = [];
+  for (const c of panel.content.model.cells) {
+    if (c.type !== 'code') continue;
+    const outs = c.outputs.toJSON();
+    cells.push({count: c.executionCount, running: c.executionState === 'running',
+                source: c.sharedModel.getSource().slice(0, 80),
+                stderr: outs.filter(o => o.output_type === 'error' ||
+                                         (o.output_type === 'stream' && o.name === 'stderr'))
+                            .map(o => o.output_type === 'error' ? o.ename + ': ' + o.evalue
+                                                                 : String(o.text).slice(0, 400)),
+                images: outs.filter(o => o.data && o.data['image/png']).length});
+  }
+  const k = panel.sessionContext.session && panel.sessionContext.session.kernel;
+  return {cells, kernel: k ? k.status : null, run: window.__avi[name],
+          rendered_images: panel.node.querySelectorAll('.jp-RenderedImage img').length,
+          dialogs: [...document.querySelectorAll('.jp-Dialog')].map(d => d.textContent.slice(0, 200))};
+}""" % _FIND
+
+_CLOSE_JS = """(name) => { %s
+  if (!panel) return false;
+  panel.sessionContext.shutdown().catch(() => null);   // the kernel goes; nothing waits for it
+  panel.context.model.dirty = false;
+  panel.dispose();
+  return true;
+}""" % _FIND
+
+_WIDGET_IMAGE_JS = """(name) => { %s
+  if (!panel) return null;
+  const imgs = [...panel.node.querySelectorAll('.widget-output img, .jupyter-widgets-output-area img')];
+  return imgs.length ? imgs[imgs.length - 1].getAttribute('src') : null;
+}""" % _FIND
+
+
+def _poll(page, fn, timeout_s, what, interval_ms=500):
+    """Call ``fn()`` until it returns a truthy value; fail after ``timeout_s`` naming ``what``."""
+    t0, last = time.monotonic(), None
     while time.monotonic() - t0 < timeout_s:
-        if page.evaluate(js, arg):
-            return
-        page.wait_for_timeout(500)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        last = fn()
+        if last:
+            return last
+        page.wait_for_timeout(interval_ms)
+    raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}; last: {last!r}")
 
 
 def _click_select_kernel(page):
+    """Accept JupyterLab's kernel dialog (shown when a notebook's kernel is not found)."""
     btn = page.locator(".jp-Dialog button", has_text="Select")
     if btn.count():
         btn.first.click()
+        return True
+    return False
 
 
-def _run_all(page):
-    """Run All Cells through JupyterLab's command registry; wait until every cell has run and
-    the kernel has been idle for three polls; return the notebook's state."""
-    _wait_js(page, "() => !!(window.jupyterapp && document.querySelector('.jp-Notebook'))", 60,
-             what="JupyterLab to open the notebook")
-    page.wait_for_timeout(3000)              # let the kernel session settle
-    _click_select_kernel(page)
-    page.evaluate("() => { window.jupyterapp.commands.execute('notebook:run-all-cells'); return 1; }")
-    t0, started, idle, state = time.monotonic(), False, 0, None
-    while time.monotonic() - t0 < RUN_TIMEOUT_S:
-        page.wait_for_timeout(1000)
-        _click_select_kernel(page)
-        state = page.evaluate(_STATE_JS)
-        running = any(p.startswith("[*]") for p in state["prompts"])
-        started = started or running or any(re.match(r"\[\d+\]", p) for p in state["prompts"])
-        idle = idle + 1 if (started and not running and state["busy"] != "busy") else 0
-        if idle >= 3:
-            return state
-    raise AssertionError(f"the notebook did not finish in {RUN_TIMEOUT_S} s; last state: {state}")
+class NotebookRun:
+    """One notebook through the UI: open, wait for its kernel, Run All Cells, wait for the end.
+
+    The end is the promise of JupyterLab's ``notebook:run-all-cells`` (it resolves once every
+    cell's execution has replied) followed by ``IDLE_POLLS`` polls with the kernel idle and no
+    cell running (outputs that arrive after the reply). Every state is read from this
+    notebook's own model, found by its path, never from whichever tab the page shows.
+    """
+
+    IDLE_POLLS = 2
+
+    def __init__(self, page, name, timeout_s=RUN_TIMEOUT_S):
+        self.page, self.name, self.timeout_s = page, name, timeout_s
+        self.phase, self.idle, self.state = "kernel", 0, None
+        self.t_open = time.monotonic()
+        self.t_run = None
+        page.evaluate(_OPEN_JS, name)
+
+    def step(self):
+        """Advance by one poll; return the final state when the notebook has finished."""
+        now = time.monotonic()
+        if self.phase == "kernel":
+            if self.page.evaluate(_READY_JS, self.name) == "ready":
+                self.page.evaluate(_RUN_JS, self.name)
+                self.phase, self.t_run = "run", now
+            elif now - self.t_open > 120:
+                raise AssertionError(f"the kernel of {self.name} was not ready after 120 s")
+            return None
+        self.state = self.page.evaluate(_STATE_JS, self.name)
+        busy = (not self.state["run"]["done"] or self.state["kernel"] != "idle"
+                or any(c["running"] for c in self.state["cells"]))
+        self.idle = 0 if busy else self.idle + 1
+        if self.idle >= self.IDLE_POLLS:
+            return dict(self.state, kernel_seconds=round(self.t_run - self.t_open, 1),
+                        run_seconds=round(now - self.t_run, 1))
+        if now - self.t_run > self.timeout_s:
+            st = self.state
+            raise AssertionError(f"{self.name} did not finish in {self.timeout_s:.0f} s: " + json.dumps({
+                "run_all": st["run"], "kernel": st["kernel"], "dialogs": st["dialogs"],
+                "running": [c["source"] for c in st["cells"] if c["running"]],
+                "not_run": sum(c["count"] is None for c in st["cells"])}))
+        return None
 
 
-def _widget_image(page):
-    return page.evaluate("""() => {
-      const imgs = [...document.querySelectorAll('.jp-Notebook .widget-output img, .jp-Notebook .jupyter-widgets-output-area img')];
-      return imgs.length ? imgs[imgs.length - 1].getAttribute('src') : null; }""")
-
-
-def _check_sliders(page):
-    _wait_js(page, "() => document.querySelectorAll('.jp-Notebook .widget-slider, "
-                   ".jp-Notebook .jupyter-widget-slider').length > 0", 60, what="the sliders")
-    _wait_js(page, "() => [...document.querySelectorAll('.jp-Notebook .widget-output img, "
-                   ".jp-Notebook .jupyter-widgets-output-area img')].length > 0", 120,
-             what="the slider cell's figure")
-    before = _widget_image(page)
-    handle = page.locator(".jp-Notebook .noUi-handle").first
+def check_sliders(page, name):
+    """The slider cell's figure appears; moving one slider by one step redraws it."""
+    panel_id = page.evaluate(f"(name) => {{ {_FIND} app.shell.activateById(panel.id); return panel.id; }}", name)
+    sel = ".widget-slider, .jupyter-widget-slider"
+    _poll(page, lambda: page.evaluate(f"""(name) => {{ {_FIND}
+            return panel && panel.node.querySelectorAll('{sel}').length > 0; }}""", name),
+          60, "the sliders")
+    before = _poll(page, lambda: page.evaluate(_WIDGET_IMAGE_JS, name), 120, "the slider cell's figure")
+    handle = page.locator(f'[id="{panel_id}"] .noUi-handle').first
     handle.scroll_into_view_if_needed()
     handle.focus()
-    for _ in range(3):
-        page.keyboard.press("ArrowRight")
-    _wait_js(page, """(before) => { const imgs = [...document.querySelectorAll('.jp-Notebook .widget-output img, .jp-Notebook .jupyter-widgets-output-area img')];
-                         return imgs.length > 0 && imgs[imgs.length - 1].getAttribute('src') !== before; }""",
-             120, arg=before, what="the figure to redraw after the slider moved")
+    page.keyboard.press("ArrowRight")
+    _poll(page, lambda: (page.evaluate(_WIDGET_IMAGE_JS, name) or before) != before, 120,
+          "the figure to redraw after the slider moved")
 
 
-def start_lab(root):
-    """Start JupyterLab on a copy of the notebooks under ``root``; return ``(proc, base, token)``."""
+def close_notebook(page, name):
+    """Shut the notebook's kernel down and close its tab without a save dialog."""
+    page.evaluate(_CLOSE_JS, name)
+
+
+def start_lab(root, quick=True):
+    """Start JupyterLab on a copy of the notebooks under ``root``; return ``(proc, base, token, notes)``."""
     nbdir = root / "notebooks"
     shutil.copytree(NOTEBOOKS_DIR, nbdir, ignore=shutil.ignore_patterns(".ipynb_checkpoints"))
-    _switch_on_widgets(nbdir / "04_controller_design.ipynb")
+    notes = {}
+    for nb in sorted(nbdir.glob("[0-9][0-9]_*.ipynb")):
+        want = {}
+        if nb.name.startswith("04_"):
+            want["interactive"] = True
+        if quick and nb.name.startswith(QUICK):
+            want["quick"] = True
+        if want:
+            changed = set_parameters(nb, **want)
+            text = nb.read_text()
+            if nb.name.startswith("04_") and not re.search(r"interactive\s*=", text):
+                raise ValueError(f"{nb.name}: its parameters cell has no `interactive = ...` line")
+            notes[nb.name] = changed
+    settings = root / "settings"
+    for rel, body in LAB_SETTINGS.items():
+        (settings / rel).parent.mkdir(parents=True, exist_ok=True)
+        (settings / rel).write_text(json.dumps(body))
     port, token = _free_port(), secrets.token_hex(16)
     bindir = str(Path(sys.executable).parent)
     env = dict(os.environ, PATH=bindir + os.pathsep + os.environ.get("PATH", ""),
                JUPYTER_PREFER_ENV_PATH="1", AVI_REPRO_INTERACTIVE_OUTPUT=str(root / "out"),
-               JUPYTER_CONFIG_DIR=str(root / "config"), JUPYTER_RUNTIME_DIR=str(root / "runtime"))
+               JUPYTER_CONFIG_DIR=str(root / "config"), JUPYTER_RUNTIME_DIR=str(root / "runtime"),
+               JUPYTERLAB_SETTINGS_DIR=str(settings), JUPYTERLAB_WORKSPACES_DIR=str(root / "workspaces"),
+               OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"),
+               OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
     env.pop("MPLBACKEND", None)
+    env.pop("AVI_REPRO_PROGRESS", None)
     cmd = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ServerApp.ip=127.0.0.1",
            f"--ServerApp.port={port}", "--ServerApp.port_retries=0",
            f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={nbdir}",
@@ -145,10 +276,10 @@ def start_lab(root):
     log = open(root / "server.log", "w")
     proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=root)
     base = f"http://127.0.0.1:{port}"
-    for _ in range(120):
+    for _ in range(240):
         try:
             urllib.request.urlopen(f"{base}/api/status?token={token}", timeout=2)
-            return proc, base, token
+            return proc, base, token, notes
         except OSError:
             if proc.poll() is not None:
                 break
@@ -157,37 +288,83 @@ def start_lab(root):
     raise RuntimeError("JupyterLab did not start:\n" + (root / "server.log").read_text()[-3000:])
 
 
-def drive(names, report_path):
-    from playwright.sync_api import sync_playwright
-
-    report = {"fatal": None, "notebooks": {}}
-    root = Path(tempfile.mkdtemp(prefix="avi-lab-"))
-    proc = None
+def launch_browser(pw):
+    """Launch Chromium or raise with what is wrong (missing binary, failing start)."""
+    if not (Path(CHROMIUM).is_file() and os.access(CHROMIUM, os.X_OK)):
+        raise RuntimeError(f"no Chromium at {CHROMIUM}: `make browser` installs Debian's chromium "
+                           "package (as root), or set AVI_REPRO_CHROMIUM to a Chromium binary")
     try:
-        if not Path(CHROMIUM).exists():
-            raise RuntimeError(f"no Chromium at {CHROMIUM}: `make test` installs Debian's chromium "
-                               "package (as root), or set AVI_REPRO_CHROMIUM to a Chromium binary")
-        proc, base, token = start_lab(root)
+        return pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True,
+                                  timeout=60_000)
+    except Exception as exc:
+        raise RuntimeError(f"Chromium at {CHROMIUM} could not be started: {exc}") from None
+
+
+def drive(names, report_path, root=None, quick=True, jobs=JOBS):
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a whole number >= 1, got {jobs!r}")
+    report = {"fatal": None, "notebooks": {}, "quick": quick, "jobs": jobs, "parameters_changed": {}}
+    own_root = root is None
+    root = Path(tempfile.mkdtemp(prefix="avi-lab-")) if own_root else Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    proc, t_start = None, time.monotonic()
+    try:
+        try:
+            from playwright.sync_api import sync_playwright
+        except ImportError as exc:
+            raise RuntimeError(f"Playwright is not installed ({exc}): it is in environment.txt") from None
         with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
-            for name in names:
-                page = browser.new_page(viewport={"width": 1400, "height": 1000})
-                errors = []
-                page.on("pageerror", lambda exc: errors.append(str(exc)))
-                entry = {"error": None}
-                t0 = time.monotonic()
-                try:
-                    page.goto(f"{base}/lab/tree/{name}?token={token}", wait_until="domcontentloaded")
-                    entry.update(_run_all(page))
-                    if name.startswith("04_"):
-                        _check_sliders(page)
-                        entry["slider_redraw"] = True
-                except Exception:
-                    entry["error"] = traceback.format_exc(limit=3)
-                entry["page_errors"] = list(errors)
-                entry["seconds"] = round(time.monotonic() - t0, 1)
-                report["notebooks"][name] = entry
-                page.close()
+            browser = launch_browser(pw)
+            proc, base, token, report["parameters_changed"] = start_lab(root, quick)
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            errors = []
+            page.on("pageerror", lambda exc: errors.append(str(exc)))
+            page.goto(f"{base}/lab/workspaces/avi-test?reset&token={token}", wait_until="domcontentloaded")
+            _poll(page, lambda: page.evaluate("() => !!(window.jupyterapp && window.jupyterapp.shell "
+                                              "&& document.querySelector('#jp-main-dock-panel'))"),
+                  120, "JupyterLab to load")
+            page.evaluate("() => window.jupyterapp.restored")
+            report["lab_load_seconds"] = round(time.monotonic() - t_start, 1)
+            order = sorted(names, reverse=True)          # the long notebooks are the later ones
+            active, t_of = {}, {}
+            while order or active:
+                while order and len(active) < jobs:
+                    name = order.pop(0)
+                    t_of[name] = (time.monotonic(), len(errors))
+                    try:
+                        active[name] = NotebookRun(page, name)
+                    except Exception:
+                        report["notebooks"][name] = {"error": traceback.format_exc(limit=3),
+                                                     "page_errors": errors[t_of[name][1]:]}
+                page.wait_for_timeout(500)
+                _click_select_kernel(page)
+                for name in list(active):
+                    entry, final = {"error": None}, None
+                    try:
+                        final = active[name].step()
+                        if final is None:
+                            continue
+                        entry.update(prompts=[f"[{c['count']}]" if c["count"] is not None else "[ ]"
+                                              for c in final["cells"]],
+                                     stderr=[s for c in final["cells"] for s in c["stderr"]],
+                                     images=final["rendered_images"],
+                                     model_images=sum(c["images"] for c in final["cells"]),
+                                     run_all_ok=final["run"]["ok"], run_all_error=final["run"]["error"],
+                                     kernel_seconds=final["kernel_seconds"], run_seconds=final["run_seconds"])
+                        if name.startswith("04_"):
+                            check_sliders(page, name)
+                            entry["slider_redraw"] = True
+                    except Exception:
+                        entry["error"] = traceback.format_exc(limit=3)
+                    del active[name]
+                    try:
+                        close_notebook(page, name)
+                    except Exception:
+                        entry["close_error"] = traceback.format_exc(limit=2)
+                    t0, n_err = t_of[name]
+                    entry["page_errors"] = errors[n_err:]       # including those of notebooks run beside it
+                    entry["seconds"] = round(time.monotonic() - t0, 1)
+                    report["notebooks"][name] = entry
             browser.close()
     except Exception:
         report["fatal"] = traceback.format_exc(limit=3)
@@ -198,11 +375,24 @@ def drive(names, report_path):
                 proc.wait(20)
             except subprocess.TimeoutExpired:
                 proc.kill()
-        shutil.rmtree(root, ignore_errors=True)
+        report["seconds"] = round(time.monotonic() - t_start, 1)
+        if own_root:
+            shutil.rmtree(root, ignore_errors=True)
     Path(report_path).write_text(json.dumps(report, indent=1))
     return 2 if report["fatal"] else 0
 
 
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("report", help="where the JSON report is written")
+    ap.add_argument("notebooks", nargs="*", help="notebook file names (default: all numbered ones)")
+    ap.add_argument("--root", help="working folder (default: a temporary one, removed afterwards)")
+    ap.add_argument("--full", action="store_true", help="run notebooks 04-05 with their default scopes")
+    ap.add_argument("--jobs", type=int, default=JOBS, help=f"notebooks run at once (default {JOBS})")
+    args = ap.parse_intermixed_args(argv)
+    names = args.notebooks or sorted(p.name for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
+    return drive(names, args.report, root=args.root, quick=not args.full, jobs=args.jobs)
+
+
 if __name__ == "__main__":
-    names = sys.argv[2:] or sorted(p.name for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
-    sys.exit(drive(names, sys.argv[1]))
+    sys.exit(main())
