@@ -48,7 +48,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-
 #: Longest time one notebook may take through the UI before it counts as stalled (s).
 RUN_TIMEOUT_S = float(os.environ.get("AVI_REPRO_LAB_TIMEOUT", "300"))
 #: Notebooks run at once, each in its own kernel and tab (they are independent).
-JOBS = int(os.environ.get("AVI_REPRO_LAB_JOBS", "2"))
+JOBS = int(os.environ.get("AVI_REPRO_LAB_JOBS", "3"))
 #: Notebooks whose copy runs with ``quick = True`` unless ``--full``.
 QUICK = ("04_", "05_")
 

@@ -3,7 +3,7 @@
 ``lab_driver.py`` (run in a process of its own) launches Debian's Chromium through Playwright
 (the binary in ``AVI_REPRO_CHROMIUM``, default ``/usr/bin/chromium``; ``make browser`` installs
 it where it is missing), starts JupyterLab on 127.0.0.1 on a copy of ``notebooks/`` with the
-project's environment, and runs every notebook through the UI, two at a time in one page
+project's environment, and runs every notebook through the UI, three at a time in one page
 (notebooks 04-05 with ``quick = True``, notebook 04 with its sliders on). Each notebook must
 run to its end with every cell executed, no error or stderr output, at least one figure in
 the page and no page error; notebook 04's sliders must appear and redraw the figure when one

@@ -1,0 +1,132 @@
+"""The figure style: distinct curves, legends that leave the data visible, two-panel figures
+whose text is as large as a single-panel figure's at the size they are shown."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.colors as mcolors
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from avi_helpers import plotting
+
+
+@pytest.fixture(autouse=True)
+def style():
+    with matplotlib.rc_context():
+        plotting.use_style()
+        yield
+    plt.close("all")
+
+
+def _rgb(c):
+    return tuple(np.round(mcolors.to_rgb(c), 3))
+
+
+def test_cycle_gives_ten_distinct_colours_before_a_line_style_repeats():
+    fig, ax = plotting.subplots()
+    lines = [ax.plot([0, 1], [i, i])[0] for i in range(12)]
+    first = [(_rgb(l.get_color()), l.get_linestyle()) for l in lines[:10]]
+    assert len(set(first)) == 10 and len({c for c, _ in first}) == 10
+    # beyond ten the colours come round again with another line style: still distinct pairs
+    pairs = [(_rgb(l.get_color()), l.get_linestyle()) for l in lines]
+    assert len(set(pairs)) == 12
+
+
+def test_curve_style_is_distinct_for_forty_curves_and_checks_its_index():
+    pairs = {(_rgb(plotting.curve_style(i)["color"]), plotting.curve_style(i)["ls"]) for i in range(40)}
+    assert len(pairs) == 40
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises(ValueError, match="curve index"):
+            plotting.curve_style(bad)
+
+
+def test_six_modes_in_one_figure_do_not_share_a_colour_and_style():
+    """The modal-terms figure: six curves drawn by index, no two alike."""
+    fig, ax = plotting.subplots()
+    f = plotting.freq_grid(1, 2000, 500)
+    lines = [plotting.plot_db(ax, f, 1 / (1 + 1j * f / (30 * r + 5)), f"h_{r + 1}", curve=r)[0]
+             for r in range(6)]
+    assert len({(_rgb(l.get_color()), l.get_linestyle()) for l in lines}) == 6
+
+
+def _text_px(fig, display_px):
+    """Height in screen pixels of a 10-pt label when ``fig`` is shown ``display_px`` wide at most."""
+    t = fig.axes[0].set_title("Magnitude (dB)")
+    fig.draw_without_rendering()
+    h = t.get_window_extent(fig.canvas.get_renderer()).height
+    width_px = fig.get_size_inches()[0] * fig.dpi
+    return h * min(1.0, display_px / width_px)
+
+
+@pytest.mark.parametrize("shape", [(1, 2), (2, 2), (1, 3), (2, 1)])
+def test_multi_panel_text_is_at_least_as_large_as_single_panel_text(shape):
+    """At every window width, a figure of several panels shows its text at least as large as
+    a single-panel figure does (both shrunk to the width available, neither enlarged). The
+    rendered heights are compared: glyph rounding at two resolutions allows 3 %."""
+    single, _ = plotting.subplots()
+    multi, _ = plotting.subplots(*shape)
+    for display_px in (500, 700, 900, 1200, 2000):
+        assert _text_px(multi, display_px) >= 0.97 * _text_px(single, display_px), display_px
+    assert multi.get_size_inches()[0] == single.get_size_inches()[0] == plotting.FIGURE_WIDTH_IN
+
+
+def test_subplots_refuses_a_size_of_its_own():
+    with pytest.raises(ValueError, match="figsize"):
+        plotting.subplots(1, 2, figsize=(11, 4))
+    with pytest.raises(ValueError, match="ncols"):
+        plotting.figure_size(1, 0)
+
+
+def _axes_box(ax):
+    ax.figure.draw_without_rendering()
+    return ax.get_window_extent(ax.figure.canvas.get_renderer())
+
+
+@pytest.mark.parametrize("where", ["right", "below"])
+def test_legend_outside_does_not_overlap_the_axes(where):
+    fig, ax = plotting.subplots()
+    for i in range(6):
+        ax.plot(np.arange(10), np.arange(10) * (i + 1), label=f"curve {i}")
+    leg = plotting.legend_outside(ax, where)
+    box, lbox = _axes_box(ax), leg.get_window_extent(fig.canvas.get_renderer())
+    assert not box.overlaps(lbox)
+    # and the saved figure keeps it: the tight bounding box contains the legend
+    tight = fig.get_tightbbox(fig.canvas.get_renderer())
+    assert tight.transformed(fig.dpi_scale_trans).contains(lbox.x1 - 1, lbox.y0 + 1)
+    with pytest.raises(ValueError, match="where"):
+        plotting.legend_outside(ax, "left")
+
+
+def test_best_corner_legend_covers_no_curve_when_a_corner_is_empty():
+    """Curves that reach every corner but the lower right: the legend goes there and hides
+    none of them; checked on the curves' own paths, independently of the helper's measure."""
+    fig, ax = plotting.subplots()
+    y = np.linspace(-0.1, 1.1, 400)
+    ax.plot(np.linspace(0, 1, 400), np.full(400, 1.0), label="top")      # both upper corners
+    ax.plot(np.full(400, 0.05), y, label="left")                          # both left corners
+    ax.set_xlim(0, 1); ax.set_ylim(-0.1, 1.1)
+    leg = plotting.legend_best_corner(ax)
+    renderer = fig.canvas.get_renderer()
+    lbox, abox = leg.get_window_extent(renderer), ax.get_window_extent(renderer)
+    assert lbox.x1 > abox.x1 - 0.3 * abox.width and lbox.y0 < abox.y0 + 0.3 * abox.height  # lower right
+    for line in ax.get_lines():
+        path = line.get_transform().transform_path(line.get_path())
+        assert not path.intersects_bbox(lbox, filled=False), line.get_label()
+
+
+def test_best_corner_prefers_fewer_labelled_curves_over_reference_lines():
+    fig, ax = plotting.subplots()
+    x = np.geomspace(1, 1000, 300)
+    ax.semilogx(x, -20 * np.log10(x), label="roll-off")   # high on the left, low on the right
+    for f in (300, 500, 700, 900):                       # unlabelled markers on the right
+        ax.axvline(f, color="0.8")
+    leg = plotting.legend_best_corner(ax)
+    counts = plotting.covered(ax, leg.get_window_extent(fig.canvas.get_renderer()))
+    assert counts[0] == 0
+    with pytest.raises(ValueError, match="loc"):
+        plotting.legend_best_corner(ax, loc="upper left")
+    with pytest.raises(ValueError, match="corners"):
+        plotting.legend_best_corner(ax, corners=("center",))
