@@ -45,9 +45,12 @@ browser:
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not browser" tests --nbval-lax --nbval-current-env notebooks
 
-# JupyterLab driven in a real headless Chromium (slow: every notebook through the UI).
+# JupyterLab driven in a real headless Chromium: every notebook through the UI, three at a
+# time (notebooks 04-05 with quick = True), about 80 s on a loaded 2-core machine.
+# AVI_REPRO_LAB_JOBS sets how many notebooks run at once, AVI_REPRO_LAB_TIMEOUT the seconds
+# one notebook may take before the test fails as stalled.
 test-browser: $(STAMP) browser
-	$(BIN)/python -m pytest -q -m browser tests/test_lab_browser.py
+	$(BIN)/python -m pytest -q -rA -m browser tests/test_lab_browser.py
 
 # After a deliberate change that moves reproduced numbers: rerun every notebook in the paper's
 # configuration and rewrite data/baseline/ from it, printing what moved.
