@@ -12,8 +12,10 @@ outputs go to the copy's folder) and, in ONE page and a workspace of its own, op
 notebook in turn, runs all cells through JupyterLab's own command and records what the
 notebook's model holds: execution counts, error and stderr outputs, figures (as rendered in
 the page), page errors; for notebook 04 (its sliders switched on) whether moving a slider
-redrew the figure. After each notebook its kernel is shut down and its tab closed, so the
-next notebook runs alone.
+redrew the figure; and a one-cell notebook added to the copy (``progress_check.ipynb``)
+whose loop through ``avi_helpers.progress`` must show a bar in Lab. Notebooks run
+``AVI_REPRO_LAB_JOBS`` (3) at a time, each in its own kernel and tab; after each, its kernel
+is shut down and its tab closed.
 
 Copies of notebooks 04 and 05 run with ``quick = True`` (the smallest search scopes; every
 code path still runs) unless ``--full`` is given: the browser test checks that JupyterLab
@@ -51,6 +53,13 @@ RUN_TIMEOUT_S = float(os.environ.get("AVI_REPRO_LAB_TIMEOUT", "300"))
 JOBS = int(os.environ.get("AVI_REPRO_LAB_JOBS", "3"))
 #: Notebooks whose copy runs with ``quick = True`` unless ``--full``.
 QUICK = ("04_", "05_")
+
+#: A notebook of one cell, added to the copy, that runs a loop through avi_helpers.progress:
+#: in JupyterLab it must show a progress widget (the headless runs show none).
+PROGRESS_CHECK = "progress_check.ipynb"
+PROGRESS_CODE = ("from avi_helpers.progress import progress, progress_enabled\n"
+                 "items = list(progress(range(20), desc='progress check'))\n"
+                 "print('progress shown:', progress_enabled(), len(items))\n")
 
 #: JupyterLab settings for the test: no autosave (the driver owns the files), every cell
 #: attached to the page (figures are counted in the page), no news or update checks.
@@ -127,7 +136,10 @@ _STATE_JS = """(name) => { %s
                                          (o.output_type === 'stream' && o.name === 'stderr'))
                             .map(o => o.output_type === 'error' ? o.ename + ': ' + o.evalue
                                                                  : String(o.text).slice(0, 400)),
-                images: outs.filter(o => o.data && o.data['image/png']).length});
+                images: outs.filter(o => o.data && o.data['image/png']).length,
+                widgets: outs.filter(o => o.data && o.data['application/vnd.jupyter.widget-view+json']).length,
+                stdout: outs.filter(o => o.output_type === 'stream' && o.name === 'stdout')
+                            .map(o => String(o.text)).join('').slice(0, 400)});
   }
   const k = panel.sessionContext.session && panel.sessionContext.session.kernel;
   return {cells, kernel: k ? k.status : null, run: window.__avi[name],
@@ -252,6 +264,11 @@ def start_lab(root, quick=True):
             if nb.name.startswith("04_") and not re.search(r"interactive\s*=", text):
                 raise ValueError(f"{nb.name}: its parameters cell has no `interactive = ...` line")
             notes[nb.name] = changed
+    (nbdir / PROGRESS_CHECK).write_text(json.dumps({
+        "cells": [{"cell_type": "code", "execution_count": None, "id": "progress", "metadata": {},
+                   "outputs": [], "source": PROGRESS_CODE}],
+        "metadata": {"kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"}},
+        "nbformat": 4, "nbformat_minor": 5}, indent=1))
     settings = root / "settings"
     for rel, body in LAB_SETTINGS.items():
         (settings / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -325,7 +342,7 @@ def drive(names, report_path, root=None, quick=True, jobs=JOBS):
                   120, "JupyterLab to load")
             page.evaluate("() => window.jupyterapp.restored")
             report["lab_load_seconds"] = round(time.monotonic() - t_start, 1)
-            order = sorted(names, reverse=True)          # the long notebooks are the later ones
+            order = sorted(names, reverse=True) + [PROGRESS_CHECK]   # the long notebooks are the later ones
             active, t_of = {}, {}
             while order or active:
                 while order and len(active) < jobs:
@@ -349,6 +366,8 @@ def drive(names, report_path, root=None, quick=True, jobs=JOBS):
                                      stderr=[s for c in final["cells"] for s in c["stderr"]],
                                      images=final["rendered_images"],
                                      model_images=sum(c["images"] for c in final["cells"]),
+                                     widgets=sum(c["widgets"] for c in final["cells"]),
+                                     stdout="".join(c["stdout"] for c in final["cells"]),
                                      run_all_ok=final["run"]["ok"], run_all_error=final["run"]["error"],
                                      kernel_seconds=final["kernel_seconds"], run_seconds=final["run_seconds"])
                         if name.startswith("04_"):

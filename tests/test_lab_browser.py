@@ -7,8 +7,9 @@ project's environment, and runs every notebook through the UI, three at a time i
 (notebooks 04-05 with ``quick = True``, notebook 04 with its sliders on). Each notebook must
 run to its end with every cell executed, no error or stderr output, at least one figure in
 the page and no page error; notebook 04's sliders must appear and redraw the figure when one
-moves. A browser or server that cannot start fails the test (``test_driver_fails_*`` show it
-without a browser, in the fast suite).
+moves; a loop through ``avi_helpers.progress`` must show its bar. A browser or server that
+cannot start fails the test (``test_driver_fails_*`` show it without a browser, in the
+fast suite).
 """
 
 import json
@@ -53,7 +54,7 @@ def lab_report(tmp_path_factory):
     assert not report["fatal"], f"JupyterLab or Chromium could not be started:\n{report['fatal']}"
     assert code == 0
     print(f"\nJupyterLab run: {report['seconds']} s in all, " + ", ".join(
-        f"{k[:2]} {v.get('seconds')} s" for k, v in sorted(report["notebooks"].items())))
+        f"{k.split('_')[0]} {v.get('seconds')} s" for k, v in sorted(report["notebooks"].items())))
     return report["notebooks"]
 
 
@@ -70,6 +71,16 @@ def test_notebook_runs_in_jupyterlab(lab_report, name):
     assert not r["page_errors"], f"{name}: page errors: {r['page_errors']}"
     if name.startswith("04_"):
         assert r.get("slider_redraw") is True, f"{name}: moving a slider did not redraw the figure"
+
+
+@pytest.mark.browser
+def test_progress_bar_shows_in_jupyterlab(lab_report):
+    """A loop through avi_helpers.progress shows a widget bar in JupyterLab (headless runs
+    show none: tests/test_progress.py) and still yields every item."""
+    r = lab_report["progress_check.ipynb"]
+    assert r["error"] is None, r["error"]
+    assert r["stdout"].strip() == "progress shown: True 20", r["stdout"]
+    assert r["widgets"] >= 1 and not r["stderr"] and not r["page_errors"], r
 
 
 # -- the failure path, without a browser: a missing or broken Chromium fails, never skips --
