@@ -113,7 +113,7 @@ _READY_JS = """(name) => { %s
   if (!panel) return 'no panel';
   const k = panel.sessionContext.session && panel.sessionContext.session.kernel;
   if (!panel.sessionContext.isReady || !k) return 'no kernel';
-  return k.status === 'idle' ? 'ready' : 'kernel ' + k.status;
+  return k.status === 'idle' ? 'ready ' + k.id : 'kernel ' + k.status;
 }""" % _FIND
 
 # widgetId names the notebook the command acts on, whichever tab is current
@@ -142,7 +142,7 @@ _STATE_JS = """(name) => { %s
                             .map(o => String(o.text)).join('').slice(0, 400)});
   }
   const k = panel.sessionContext.session && panel.sessionContext.session.kernel;
-  return {cells, kernel: k ? k.status : null, run: window.__avi[name],
+  return {cells, kernel: k ? k.status : null, kernel_id: k ? k.id : null, run: window.__avi[name],
           rendered_images: panel.node.querySelectorAll('.jp-RenderedImage img').length,
           dialogs: [...document.querySelectorAll('.jp-Dialog')].map(d => d.textContent.slice(0, 200))};
 }""" % _FIND
@@ -188,7 +188,9 @@ class NotebookRun:
     The end is the promise of JupyterLab's ``notebook:run-all-cells`` (it resolves once every
     cell's execution has replied) followed by ``IDLE_POLLS`` polls with the kernel idle and no
     cell running (outputs that arrive after the reply). Every state is read from this
-    notebook's own model, found by its path, never from whichever tab the page shows.
+    notebook's own model, found by its path, never from whichever tab the page shows. The
+    kernel dialog is answered only while waiting for the kernel, and a kernel replaced
+    during the run fails the notebook at once (its cells would never report back).
     """
 
     IDLE_POLLS = 2
@@ -196,6 +198,7 @@ class NotebookRun:
     def __init__(self, page, name, timeout_s=RUN_TIMEOUT_S):
         self.page, self.name, self.timeout_s = page, name, timeout_s
         self.phase, self.idle, self.state = "kernel", 0, None
+        self.kernel_id, self.dialogs_accepted = None, 0
         self.t_open = time.monotonic()
         self.t_run = None
         page.evaluate(_OPEN_JS, name)
@@ -204,18 +207,27 @@ class NotebookRun:
         """Advance by one poll; return the final state when the notebook has finished."""
         now = time.monotonic()
         if self.phase == "kernel":
-            if self.page.evaluate(_READY_JS, self.name) == "ready":
+            # the kernel dialog is answered only here, before the run: accepting it later
+            # would replace the kernel under the running cells
+            self.dialogs_accepted += _click_select_kernel(self.page)
+            ready = self.page.evaluate(_READY_JS, self.name)
+            if ready.startswith("ready "):
+                self.kernel_id = ready.split()[1]
                 self.page.evaluate(_RUN_JS, self.name)
                 self.phase, self.t_run = "run", now
             elif now - self.t_open > 120:
                 raise AssertionError(f"the kernel of {self.name} was not ready after 120 s")
             return None
         self.state = self.page.evaluate(_STATE_JS, self.name)
+        if self.state["kernel_id"] not in (None, self.kernel_id):
+            raise AssertionError(f"the kernel of {self.name} was replaced during the run "
+                                 f"({self.kernel_id} -> {self.state['kernel_id']}): its cells never finish")
         busy = (not self.state["run"]["done"] or self.state["kernel"] != "idle"
                 or any(c["running"] for c in self.state["cells"]))
         self.idle = 0 if busy else self.idle + 1
         if self.idle >= self.IDLE_POLLS:
-            return dict(self.state, kernel_seconds=round(self.t_run - self.t_open, 1),
+            return dict(self.state, dialogs_accepted=self.dialogs_accepted,
+                        kernel_seconds=round(self.t_run - self.t_open, 1),
                         run_seconds=round(now - self.t_run, 1))
         if now - self.t_run > self.timeout_s:
             st = self.state
@@ -354,7 +366,6 @@ def drive(names, report_path, root=None, quick=True, jobs=JOBS):
                         report["notebooks"][name] = {"error": traceback.format_exc(limit=3),
                                                      "page_errors": errors[t_of[name][1]:]}
                 page.wait_for_timeout(500)
-                _click_select_kernel(page)
                 for name in list(active):
                     entry, final = {"error": None}, None
                     try:
@@ -369,7 +380,8 @@ def drive(names, report_path, root=None, quick=True, jobs=JOBS):
                                      widgets=sum(c["widgets"] for c in final["cells"]),
                                      stdout="".join(c["stdout"] for c in final["cells"]),
                                      run_all_ok=final["run"]["ok"], run_all_error=final["run"]["error"],
-                                     kernel_seconds=final["kernel_seconds"], run_seconds=final["run_seconds"])
+                                     kernel_seconds=final["kernel_seconds"], run_seconds=final["run_seconds"],
+                                     kernel_dialogs_accepted=final["dialogs_accepted"])
                         if name.startswith("04_"):
                             check_sliders(page, name)
                             entry["slider_redraw"] = True
