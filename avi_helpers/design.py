@@ -27,6 +27,7 @@ import numpy as np
 from .controllers import (ReducedController, balanced_minimal, cancellation_distances,
                           minimal_controller, reduce_controller)
 from .engine.analysis import balanced_reduction
+from .progress import progress
 from .lti import (as_siso, freqresp, is_stable, lft, matrices, stable_unstable_split,
                   state_space, zeros)
 from .realization import ModalForm
@@ -208,20 +209,21 @@ def weight_sweep(G, spec_all, f_hz, controller_order=12, base=None, synth_kw=Non
         synth_kw = dict(rtol=syn["rtol"], gamma_factor=syn["gamma_factor"], norm_tol=syn["norm_tol"])
     base = copy.deepcopy(spec_all["weights_base"] if base is None else base)
     rows, designs = [], {}
-    for g_band in spec_all["sweep"]["W1.g_band"]:
-        for g_low in spec_all["sweep"]["W2.g_low"]:
-            p = copy.deepcopy(base)
-            p["W1"]["g_band"], p["W2"]["g_low"] = g_band, g_low
-            try:
-                dz = mixed_sensitivity_design(G, p, reduced_order=controller_order, strict=False,
-                                              **synth_kw)
-            except (RuntimeError, ValueError) as err:
-                rows.append(dict(g_band=g_band, g_low=g_low, gamma=np.nan, stable=False,
-                                 error=str(err)))
-                continue
-            designs[(g_band, g_low)] = dz
-            rows.append(dict(g_band=g_band, g_low=g_low, gamma=dz.result.gamma,
-                             **spec_metrics(G, dz.F, f_hz, spec)))
+    grid = [(g_band, g_low) for g_band in spec_all["sweep"]["W1.g_band"]
+            for g_low in spec_all["sweep"]["W2.g_low"]]
+    for g_band, g_low in progress(grid, desc="weight sweep", unit="design"):
+        p = copy.deepcopy(base)
+        p["W1"]["g_band"], p["W2"]["g_low"] = g_band, g_low
+        try:
+            dz = mixed_sensitivity_design(G, p, reduced_order=controller_order, strict=False,
+                                          **synth_kw)
+        except (RuntimeError, ValueError) as err:
+            rows.append(dict(g_band=g_band, g_low=g_low, gamma=np.nan, stable=False,
+                             error=str(err)))
+            continue
+        designs[(g_band, g_low)] = dz
+        rows.append(dict(g_band=g_band, g_low=g_low, gamma=dz.result.gamma,
+                         **spec_metrics(G, dz.F, f_hz, spec)))
     ok = [r for r in rows if r["stable"]]
     if not ok:
         raise RuntimeError("no swept design stabilises the design model")

@@ -8,6 +8,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
+from ..progress import progress
 from ..reduction import balanced_truncation, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
 from .model import build_engine_model
@@ -215,15 +216,15 @@ def flex_rigid_sweep(params, ys, dampings, f_hz, band=(20.0, 1000.0)):
         ``max |H_flex - H_rigid| / |H_flex|`` over ``band``.
     """
     out = {"force": np.zeros((len(ys), len(dampings))), "accel": np.zeros((len(ys), len(dampings)))}
-    for i, y in enumerate(ys):
+    cases = [(i, y, j, c) for i, y in enumerate(ys) for j, c in enumerate(dampings)]
+    for i, y, j, c in progress(cases, desc="actuator position x damping", unit="model"):
         p_y = move_actuator(params, y)
-        for j, c in enumerate(dampings):
-            p = set_value(p_y, "bushings.B1.c.0", float(c))
-            fl = build_engine_model(p, "flexible")
-            rg = build_engine_model(p, "rigid")
-            for o in ("force", "accel"):
-                out[o][i, j] = max_rel_diff(frf(fl.system, f_hz, o), frf(rg.system, f_hz, o),
-                                            f_hz, band)[0]
+        p = set_value(p_y, "bushings.B1.c.0", float(c))
+        fl = build_engine_model(p, "flexible")
+        rg = build_engine_model(p, "rigid")
+        for o in ("force", "accel"):
+            out[o][i, j] = max_rel_diff(frf(fl.system, f_hz, o), frf(rg.system, f_hz, o),
+                                        f_hz, band)[0]
     return out
 
 
@@ -290,7 +291,7 @@ def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):
     from ..realization import ModalForm
     from .classify import classify_modes
     out = []
-    for st in settings:
+    for st in progress(settings, desc="damping variants", unit="model"):
         p = params
         for path, val in st.items():
             p = set_value(p, path, val)
