@@ -6,6 +6,8 @@ imports only from the layers below it (the contract in ``pyproject.toml``, check
 ``tests/test_architecture.py``). From the top:
 
 ``reproduce``      the headless runner;  ``baseline``  the check of a run against data/baseline
+``export``         a controller taken away: the sampled loop verified, .npz / .mat files, loader
+``sampled``        Tustin with prewarping, the ZOH plant, discrete loops, second-order sections
 ``search``         bounded design searches whose scope is part of the result
 ``simulation``     closed-loop time-domain simulation with engine-like excitation
 ``uncertainty``    Monte Carlo over the engine model's mount and bushing parameters
@@ -19,16 +21,19 @@ imports only from the layers below it (the contract in ``pyproject.toml``, check
 ``structures``     the worked user example (two-stage isolator on a plate) and large test models
 ``two_dof``        the 2-DOF truncation example of Sec. 3.3 (eqs. (26)-(33))
 ``modal_checks``   the statements of Sec. 3.1-3.2 checked by computations of another route
-``engine``         the engine / torque-rod / flexible-subframe model and its fit to Table 1
+``engine``         the engine / torque-rod / flexible-subframe model and its fit to Table 1;
+                   ``engine.report``, ``engine.dominance``, ``engine.figures``: notebook 03's steps
 ``model_io``       a user's structure from .npz / .mat / Matrix Market files, checked and reduced
 ``examples``       the small systems of the theory notebooks (isolator example, 2-DOF of eq. (26))
-``reduction``      Gramians, HSVs, balanced / relative-error / modal truncation, bounds, norms
+``reduction``      Gramians, HSVs, balanced / relative-error / modal truncation, bounds
+``norms``          certified H-inf and L-inf norms (``NormCertificate``)
 ``realization``    first-order and modal state-space forms of M, C, K; their frequency responses
 ``modal``          n-DOF mechanical systems: modes, modal mass/damping, H_xu, H_1, H_2, h_r
 ``lti``            state space from matrices, series / parallel / LFT, the one frequency
                    response, poles, stability, zeros
 ``values``         the per-notebook values JSON and the comparison table
-``plotting``       one figure style, Bode-magnitude axes in Hz and dB, figure saving
+``plotting``       one figure style, Bode-magnitude axes in Hz and dB, legends, figure saving
+``progress``       progress bars shown in JupyterLab, silent in headless runs
 ``paths``          repository, data and output folders
 """
 
