@@ -1,0 +1,135 @@
+"""The shared design procedure of notebooks 04 and 05 (avi_helpers.workflow.paper_design).
+
+Checked against independent computations: the design kept is the one the elliptic weights give
+when synthesised on their own, its gamma is the closed-loop H-infinity norm computed here, the
+reduced controller has the order asked for and stabilises the design model, and the procedure
+is a pure function of its inputs (the same inputs give bit-identical controllers and one
+content key; a changed input changes the key; the subject is not modified).
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+from avi_helpers import robustness as rob
+from avi_helpers import weights as wt
+from avi_helpers import workflow as wf
+from avi_helpers.lti import lft, negate
+from avi_helpers.realization import is_stable
+from avi_helpers.reduction import hinf_norm
+from avi_helpers.subject import load_subject
+
+CHAIN = "data/examples/chain_3dof.npz"
+
+
+@pytest.fixture(scope="module")
+def spec_all():
+    return wf.load_design_spec()
+
+
+@pytest.fixture(scope="module")
+def chain():
+    return load_subject(CHAIN)
+
+
+@pytest.fixture(scope="module")
+def outcome(chain, spec_all):
+    return wf.paper_design(chain, wf.DesignParams(scope="quick", controller_order=10), spec_all)
+
+
+def _mats(sys):
+    return [np.asarray(getattr(sys, m)) for m in "ABCD"]
+
+
+def test_design_kept_is_the_elliptic_design_on_its_own(outcome):
+    """The design kept equals an independent synthesis with the same weights and options."""
+    p = copy.deepcopy(outcome.weight_params)
+    p["order"] = outcome.run["weight_order"]
+    alone = wt.elliptic_design(outcome.G, p, **outcome.synth_kw)
+    assert alone.result.gamma_opt == pytest.approx(outcome.design.result.gamma_opt, rel=1e-12)
+    assert alone.result.F.nstates == outcome.design.result.F.nstates
+    h_alone = rob.sensitivities(outcome.G, alone.result.F, 2 * np.pi * outcome.f_hz)[0]
+    h_kept = rob.sensitivities(outcome.G, outcome.design.result.F, 2 * np.pi * outcome.f_hz)[0]
+    assert np.allclose(h_alone, h_kept, rtol=1e-9, atol=0)
+
+
+def test_gamma_is_the_closed_loop_norm(outcome):
+    d = outcome.design
+    cl = lft(d.P.sys, negate(d.result.F))          # u = -F y
+    assert is_stable(cl)
+    norm = hinf_norm(cl)
+    assert norm <= d.result.gamma * (1 + 1e-6)
+    assert norm == pytest.approx(d.result.gamma_achieved, rel=1e-5)
+    assert d.result.gamma_lower < d.result.gamma_opt <= d.result.gamma
+
+
+def test_reduced_controller(outcome):
+    Fr = outcome.F_reduced
+    assert Fr is not None and Fr.nstates == outcome.params.controller_order
+    assert rob.is_closed_loop_stable(outcome.G, Fr)
+    c = outcome.controllers()
+    assert c[("with V", "full")] is outcome.design.result.F and c[("with V", "reduced")] is Fr
+    assert outcome.with_without_v["designs"]["without V"].params["V"] is None
+    # the controller kept meets what its search row says about (40) on the complete model
+    row = outcome.best_row
+    m = rob.spec_metrics(load_subject(CHAIN).plants["force_flex"], outcome.F_best, outcome.f_hz, wf.spec_40(wf.load_design_spec()))
+    assert m["stable"] == row["stable_full"]
+    if m["stable"]:
+        assert m["s_band_max_db"] == pytest.approx(row["full"]["s_band_max_db"], abs=1e-9)
+
+
+def test_order_clipped_with_a_note(outcome):
+    assert outcome.G.nstates == 6                      # 8 asked, the chain has 6 states
+    assert any("clipped to 6" in n for n in outcome.notes)
+
+
+def test_pure_function_of_its_inputs(chain, spec_all, outcome):
+    before = [m.copy() for m in _mats(chain.design_source) + _mats(chain.plants["force_flex"])]
+    spec_copy = copy.deepcopy(spec_all)
+    again = wf.paper_design(chain, outcome.params, spec_all)
+    after = _mats(chain.design_source) + _mats(chain.plants["force_flex"])
+    assert all(np.array_equal(a, b) for a, b in zip(before, after))          # subject untouched
+    assert spec_all == spec_copy                                              # spec untouched
+    for a, b in zip(_mats(again.design.result.F), _mats(outcome.design.result.F)):
+        assert np.array_equal(a, b)
+    for a, b in zip(_mats(again.F_reduced), _mats(outcome.F_reduced)):
+        assert np.array_equal(a, b)
+    assert np.array_equal(again.f_hz, outcome.f_hz)
+
+
+def test_design_key(chain, spec_all):
+    p = wf.DesignParams(scope="quick")
+    k = wf.design_key(chain, p, spec_all)
+    assert k == wf.design_key(load_subject(CHAIN), p, copy.deepcopy(spec_all))
+    assert k != wf.design_key(chain, wf.DesignParams(scope="quick", gamma_factor=1.1), spec_all)
+    s2 = copy.deepcopy(spec_all)
+    s2["elliptic"]["W1_gain"] *= 1.01
+    assert k != wf.design_key(chain, p, s2)
+    other = load_subject(CHAIN)
+    other.plants["force_flex"] = other.plants["force_flex"] * 1.001          # another complete model
+    assert k != wf.design_key(other, p, spec_all)
+
+
+@pytest.mark.parametrize("bad, what", [
+    (dict(design_model_order=0), "design_model_order"), (dict(controller_order=2.5), "controller_order"),
+    (dict(gamma_factor=0.9), "gamma_factor"), (dict(gamma_rtol=-1e-3), "gamma_rtol"),
+    (dict(v_zeta_factor=float("nan")), "v_zeta_factor"), (dict(scope="huge"), "scope"), (dict(n_freq=True), "n_freq"),
+])
+def test_bad_parameters_are_named(bad, what):
+    with pytest.raises(ValueError, match=what):
+        wf.DesignParams(**bad)
+
+
+def test_bad_inputs(chain, spec_all):
+    with pytest.raises(ValueError, match="DesignParams"):
+        wf.paper_design(chain, {"design_model_order": 8}, spec_all)
+    with pytest.raises(FileNotFoundError, match="no_such_spec"):
+        wf.load_design_spec("no_such_spec.json")
+    with pytest.raises(ValueError, match="sensor study"):
+        wf.sensor_cases(chain.plants, spec_all["searches"]["sensors"]["quick"], 30.0)
+
+
+def test_scope_key():
+    assert wf.scope_key() == "default" and wf.scope_key(quick=True, full_search=True) == "quick"
+    assert wf.scope_key(full_search=True) == "full"
