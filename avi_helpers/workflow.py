@@ -179,7 +179,10 @@ class DesignOutcome:
 
     @property
     def F_reduced(self):
-        """The ``controller_order``-state controller of the design kept (None if not reduced)."""
+        """The ``controller_order``-state controller of the design kept (None if not reduced);
+        whether it stabilises the design and the complete model is in ``row_reduced``
+        (``stable_design``, ``stable_full``): unlike :meth:`controllers`' entries, it is returned
+        even when it does not."""
         return (self.row_reduced or {}).get("F")
 
     @property
@@ -189,8 +192,9 @@ class DesignOutcome:
 
     def controllers(self):
         """``(label, "full" | "reduced") -> controller`` for the designs with and without ``V``
-        (empty when ``V = 1``); the design with ``V`` is the design kept, its reduced
-        controller the search's ``controller_order`` row."""
+        (empty when ``V = 1``), as notebook 04 compares them: the design with ``V`` is the design
+        kept and its reduced controller :attr:`F_reduced`; the reduced controller without ``V``
+        is None where the reduction is refused or does not stabilise the design model."""
         if self.with_without_v is None:
             return {}
         c = dict(self.with_without_v["controllers"])
