@@ -112,7 +112,7 @@ def test_widget_redraws_on_change(outcome, monkeypatch):
     slider.value = slider.value * 1.2
     assert len(calls) == 2 and calls[-1]["W1_gain"] == pytest.approx(slider.value)
     fig = real(outcome, SPEC, **calls[-1])
-    assert len(fig.axes) == 2 and "γ" in fig._suptitle.get_text()
+    assert len(fig.axes) == 2 and "γ" in fig.get_suptitle()
     plt.close("all")
 
 
