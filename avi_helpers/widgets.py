@@ -15,7 +15,7 @@ import numpy as np
 from .design_figures import legend_below, spec_bounds
 from .plotting import bode_axes, mark_band, plot_db
 from .robustness import sensitivities, spec_metrics
-from .weights import elliptic_design
+from .design import elliptic_design
 
 __all__ = ["SLIDER_LAYOUT", "weight_controls", "weight_explorer", "explorer_figure"]
 

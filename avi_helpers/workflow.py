@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import search as srch
+from . import design as dsn
 from . import weights as wt
 from .paths import DATA_DIR
 
@@ -278,7 +279,7 @@ def paper_design(subject, params, spec_all):
     row_best = best["row"] if best else run["rows"][-1]
     row12 = next((r for r in run["rows"] if r["order"] == params.controller_order), None)
     dsg = run["design"]
-    wv = (wt.with_without_v(G, dsg.params, params.controller_order, synth_kw, design_with_v=dsg)
+    wv = (dsn.with_without_v(G, dsg.params, params.controller_order, synth_kw, design_with_v=dsg)
           if n_pairs else None)
     return DesignOutcome(params=params, G=G, G_bt=G_bt, bst=bst, info_bt=info_bt, f_hz=f,
                          weight_params=ep, W1=W1, W2=W2, V=V, synth_kw=synth_kw, search=s40,
