@@ -11,7 +11,7 @@ import numpy as np
 from .realization import zeros
 from .robustness import relative_error
 
-__all__ = ["zero_summary", "zero_table", "zero_sentence", "spec40_table", "cancellation_table",
+__all__ = ["sensitivity_areas", "zero_summary", "zero_table", "zero_sentence", "spec40_table", "cancellation_table",
            "cancellation_reading", "roll_text", "monte_carlo_table", "monte_carlo_reading", "sensor_table"]
 
 
@@ -156,3 +156,34 @@ def monte_carlo_reading(frac, gain, significant, red_vs_full):
     txt.append("reduction changes the stable fraction by " + ", ".join(
         f"{100 * x:+.1f} points ({'with' if v else 'without'} V)" for v, x in red_vs_full.items() if x is not None))
     return txt
+
+
+def sensitivity_areas(f_hz, S, spec, d_loop):
+    """Where the area of ``ln|S|`` lies (Bode's sensitivity integral), region by region.
+
+    The regions are: below the ``|S F|`` limit frequency, from there to the band, the band,
+    the band to the top of the out-of-band range, and above it. ``d_loop`` is the loop's
+    high-frequency gain ``G(inf) F(inf)``. Returns ``(regions, areas, table, reading)``: the
+    region edges (Hz), the trapezoidal areas (Hz Np), a Markdown table and a Markdown sentence.
+    """
+    f = np.asarray(f_hz, dtype=float)
+    band = tuple(spec["band_hz"])
+    regions = [(f[0], spec["sf_low_f_hz"]), (spec["sf_low_f_hz"], band[0]), band,
+               (band[1], spec["outband_hz"][1]), (spec["outband_hz"][1], f[-1])]
+    ln_s = np.log(np.abs(np.asarray(S)))
+    areas = []
+    for lo, hi in regions:
+        m = (f >= lo) & (f <= hi)
+        areas.append(float(np.trapezoid(ln_s[m], f[m])))
+    table = "| region (Hz) | area of ln\\|S₀\\| (Hz·Np) |\n|---|---|\n" + "\n".join(
+        f"| {lo:g}–{hi:g} | {a:+.1f} |" for (lo, hi), a in zip(regions, areas))
+    pos = [f"{lo:g}–{hi:g} Hz ({a:+.1f})" for (lo, hi), a in zip(regions, areas) if a > 0]
+    neg = [f"{lo:g}–{hi:g} Hz ({a:+.1f})" for (lo, hi), a in zip(regions, areas) if a <= 0]
+    lo_m, hi_m = regions[int(np.argmax(areas))]
+    s_inf_db = -20 * np.log10(abs(1 + d_loop))
+    reading = (f"**Where the area goes.** Positive area of ln|S₀|: {', '.join(pos) or 'none'}; "
+               f"negative: {', '.join(neg) or 'none'}. "
+               + (f"The largest positive area lies in {lo_m:g}–{hi_m:g} Hz." if pos else "")
+               + (f" Above {spec['outband_hz'][1]:g} Hz |S₀| stays below 1: the controller still "
+                  f"acts there (S → {s_inf_db:+.1f} dB)." if areas[4] < 0 else ""))
+    return regions, areas, table, reading

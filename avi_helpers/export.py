@@ -69,7 +69,7 @@ __all__ = ["tustin", "tustin_zpk", "zoh", "discrete_freqresp", "discrete_hinf_no
            "quantise_sos", "fixed_point_check", "DiscreteController", "ExportedController",
            "UnstableDiscreteLoop", "InaccurateSections", "discretise_controller",
            "export_controller", "load_controller", "summary_table", "SOS_COLUMNS", "CONVENTION",
-           "NPZ_KEYS"]
+           "NPZ_KEYS", "export_controllers", "delay_check"]
 
 #: The column meaning of the ``sos`` array (one row per section).
 SOS_COLUMNS = ("b0", "b1", "b2", "a0", "a1", "a2")
@@ -463,3 +463,38 @@ def summary_table(exported):
             f"loop with the SOS rounded to {' / '.join(str(b) for b in bits or [])} fractional bits |\n"
             "|---|---|---|---|---|---|---|\n")
     return head + "\n".join(rows)
+
+
+def export_controllers(controllers, G, folder, sample_rate_hz, prewarp_hz, band_hz, **names):
+    """Export every controller of ``controllers`` (``{label: F or None}``) that stabilises ``G``.
+
+    Controllers that are missing or do not stabilise ``G`` in continuous time are not written,
+    and neither is one whose sampled loop fails its checks; each such case gives a note saying
+    why. ``names`` go to :func:`export_controller` (``input_name``, ``output_name``, units,
+    ``description``). Returns ``({label: ExportedController}, [notes])``.
+    """
+    exported, notes = {}, []
+    for label, F in controllers.items():
+        if F is None:
+            notes.append(f"{label}: no such controller on this model")
+            continue
+        if not closed_loop(G, F).stable:
+            notes.append(f"{label}: does not stabilise the complete model in continuous time; not written")
+            continue
+        try:
+            exported[label] = export_controller(F, G, folder, label, sample_rate_hz, prewarp_hz,
+                                                band_hz, **names)
+        except (UnstableDiscreteLoop, InaccurateSections) as err:
+            notes.append(f"{label}: not written: {err}")
+    return exported, notes
+
+
+def delay_check(F, G, sample_rate_hz, prewarp_hz, band_hz, delay_samples=1):
+    """Whether the sampled loop of ``F`` on ``G`` stays stable with ``delay_samples`` samples of
+    computation delay: ``(stable, message)``, the message saying why not when it is not."""
+    try:
+        discretise_controller(F, G, sample_rate_hz, prewarp_hz, band_hz,
+                              delay_samples=delay_samples, frac_bits=())
+    except UnstableDiscreteLoop as err:
+        return False, str(err)
+    return True, f"stable with {delay_samples} sample(s) of computation delay"

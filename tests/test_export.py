@@ -373,3 +373,26 @@ def test_a_zero_at_the_prewarp_gain_drops_out():
     y = sig.sosfilt(sos, x)
     assert y[0] == 0.0
     np.testing.assert_allclose(y[1:], g * p[0].real ** np.arange(49), rtol=1e-12)
+
+
+def test_export_controllers_writes_the_stabilising_ones_and_says_why_not(plant, controller, tmp_path):
+    destabilising = -50.0 * controller                     # positive feedback of a high gain
+    exported, notes = xp.export_controllers({"good": controller, "missing": None, "bad": destabilising},
+                                            plant, tmp_path, 10_000.0, 77.5, (30.0, 200.0))
+    assert set(exported) == {"good"}
+    assert (tmp_path / "good.npz").exists() and not (tmp_path / "bad.npz").exists()
+    assert any(n.startswith("missing:") and "no such controller" in n for n in notes)
+    assert any(n.startswith("bad:") and "does not stabilise" in n for n in notes)
+    back = xp.load_controller(tmp_path / "good.npz")
+    w = 2 * np.pi * np.array([30.0, 77.5, 200.0])
+    np.testing.assert_allclose(freqresp(back.F, w), freqresp(controller, w), rtol=1e-12)
+
+
+def test_delay_check_on_a_static_loop():
+    # G = 1, F = k: with one sample of delay the loop is 1 + k z^-1, its root at z = -k
+    G = state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]])
+    for k, stable in ((0.5, True), (3.0, False)):
+        F = state_space(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[k]])
+        ok, msg = xp.delay_check(F, G, 1000.0, 10.0, (1.0, 100.0), delay_samples=1)
+        assert ok is stable
+        assert ("stable with 1 sample" in msg) if stable else ("not stable" in msg)
