@@ -9,9 +9,14 @@ everything the notebook cells need as a :class:`Subject`.
 The engine has two variants, a flexible and a rigid subframe; the paper designs on the rigid
 one (abstract, Sec. 4.2). A user's model has a single variant: its design model is reduced
 from the full total-force model, and there is no rigid counterpart to compare with.
+
+The subject is built once for given inputs and kept in the cache of :mod:`avi_helpers.cache`
+(keyed by the model file's bytes or the engine's parameter tree, ``n_modes``, ``n_flex`` and
+the package's source), so that the notebooks that analyse the same subject share it.
 """
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import control
 import numpy as np
@@ -19,7 +24,7 @@ import scipy.linalg as sla
 
 from .model_io import load_model, model_plants, resolve_model_path
 
-__all__ = ["Subject", "load_subject", "scaled_ss"]
+__all__ = ["Subject", "load_subject", "check_subject", "scaled_ss"]
 
 
 def scaled_ss(sys):
@@ -115,7 +120,7 @@ class Subject:
         return self.loaded.describe()
 
 
-def load_subject(model_path=None, n_modes=None, params=None, n_flex=24):
+def load_subject(model_path=None, n_modes=None, params=None, n_flex=24, use_cache=True):
     """The subject of notebooks 03 and 04.
 
     Parameters
@@ -132,6 +137,10 @@ def load_subject(model_path=None, n_modes=None, params=None, n_flex=24):
         Ignored for a model file.
     n_flex : int
         Flexible subframe modes of the engine model. Ignored for a model file.
+    use_cache : bool
+        Take the subject from the cache when it was built before from the same inputs
+        (:func:`avi_helpers.cache.cached`; ``AVI_REPRO_NO_CACHE=1`` turns the cache off
+        everywhere). A subject read back is checked (:func:`check_subject`).
 
     Returns
     -------
@@ -143,9 +152,45 @@ def load_subject(model_path=None, n_modes=None, params=None, n_flex=24):
         If the file cannot be used, or its plants are not asymptotically stable (the
         loader's and :func:`~avi_helpers.model_io.model_plants`' messages, naming the file).
     """
-    from .realization import first_order_ss
+    from .cache import cached
 
     path = resolve_model_path(model_path)
+    if path is None:
+        from .engine import load_parameters
+        params = load_parameters() if params is None else params
+        inputs = {"engine": params, "n_flex": n_flex}
+    else:
+        # the bytes decide the numbers; the path is kept too, since the subject names its file
+        inputs = {"model_file": Path(path), "path": str(path), "n_modes": n_modes}
+    build = lambda: _build_subject(path, n_modes, params, n_flex)
+    if not use_cache or (path is not None and not Path(path).exists()):   # the loader says what is wrong
+        return check_subject(build())
+    return cached("subject", inputs, build, check=check_subject)
+
+
+def check_subject(subject):
+    """``subject`` if it is a :class:`Subject` whose plants are finite SISO models of the
+    system's size (2 n states); else ValueError. Applied to every subject built or read
+    back from the cache."""
+    if not isinstance(subject, Subject):
+        raise ValueError(f"expected a Subject, got {type(subject).__name__}")
+    for key in ("force_flex", "accel_flex") + (("force_rigid", "accel_rigid") if subject.is_engine else ()):
+        g = subject.plants.get(key)
+        if g is None or g.ninputs != 1 or g.noutputs != 1:
+            raise ValueError(f"the subject's plant {key!r} is missing or not SISO")
+        mats = [np.asarray(m, dtype=float) for m in (g.A, g.B, g.C, g.D)]
+        if not all(np.all(np.isfinite(m)) for m in mats):
+            raise ValueError(f"the subject's plant {key!r} has non-finite entries")
+        sysm = subject.system if key.endswith("flex") else subject.rigid_system
+        if g.nstates != 2 * sysm.n:
+            raise ValueError(f"the subject's plant {key!r} has {g.nstates} states, its system "
+                             f"{2 * sysm.n}")
+    return subject
+
+
+def _build_subject(path, n_modes, params, n_flex):
+    from .realization import first_order_ss
+
     if path is None:
         from .engine import build_engine_model
         flex = build_engine_model(params, "flexible", n_flex=n_flex)

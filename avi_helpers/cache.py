@@ -1,0 +1,381 @@
+"""A content-addressed cache of expensive products, kept under the output folder.
+
+An entry is found by its *key*: the SHA-256 of everything that determines the product, which
+is the product's name, the inputs the caller names (parameters, arrays, state-space models,
+data files by their bytes), the bytes of every source file of the ``avi_helpers`` package
+and the versions of Python and the numerical libraries. Change any of them and the key
+changes, so a stale entry is never found; it is simply not used again.
+
+What is read back is verified before it is returned: the entry's header must name the same
+key, and the SHA-256 of its payload must match the one written beside it. An entry that fails
+either check, or cannot be read, is recomputed and rewritten; a product is never returned
+from an entry that does not verify. Entries are written to a temporary file and renamed, so
+two notebooks running at once never see half an entry.
+
+Where the cache lives: the folder in ``AVI_REPRO_CACHE_DIR`` (the headless runner sets it
+to ``<output folder>/cache``); else ``cache/`` under the interactive output folder
+(``AVI_REPRO_INTERACTIVE_OUTPUT``, which ``make lab`` sets); else ``results/cache``. Setting
+``AVI_REPRO_NO_CACHE=1`` (the runner's ``--no-cache``) turns it off: every product is
+computed and nothing is read or written. Deleting the folder is always safe.
+
+Entries are Python pickles: read a cache folder only if you trust whoever wrote it (the
+cache is meant for the output folder of your own runs).
+
+Usage::
+
+    from avi_helpers.cache import cached
+    subject = cached("subject", {"model": Path(model_file), "n_modes": 40},
+                     lambda: build_the_subject(...))
+"""
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import pickle
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["ENV_DIR", "ENV_OFF", "PACKAGE_DIR", "enabled", "cache_dir", "fingerprint",
+           "source_fingerprint", "entry_key", "cached", "events", "clear_events",
+           "CacheEvent", "dumps", "loads"]
+
+#: Environment variable naming the cache folder.
+ENV_DIR = "AVI_REPRO_CACHE_DIR"
+#: Environment variable that turns the cache off when set to anything but "" or "0".
+ENV_OFF = "AVI_REPRO_NO_CACHE"
+#: The package whose source files are part of every key.
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+_FORMAT = 1
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+_LIBRARIES = ("numpy", "scipy", "control", "slycot")
+
+
+@dataclasses.dataclass(frozen=True)
+class CacheEvent:
+    """What :func:`cached` did: ``status`` is ``"hit"``, ``"miss"``, ``"recomputed"`` (an
+    entry was there but did not verify; ``reason`` says why) or ``"off"``."""
+
+    name: str
+    key: str
+    status: str
+    seconds: float
+    reason: str = ""
+
+
+_EVENTS = []
+
+
+def events():
+    """The :class:`CacheEvent` list of this process, oldest first."""
+    return list(_EVENTS)
+
+
+def clear_events():
+    """Forget the recorded events."""
+    _EVENTS.clear()
+
+
+def enabled():
+    """False when ``AVI_REPRO_NO_CACHE`` is set (to anything but ``""`` or ``"0"``)."""
+    return os.environ.get(ENV_OFF, "").strip() in ("", "0")
+
+
+def cache_dir():
+    """The cache folder (see the module docstring); not created here."""
+    explicit = os.environ.get(ENV_DIR)
+    if explicit:
+        return Path(explicit)
+    from .paths import REPO_ROOT, RESULTS_DIR
+
+    interactive = os.environ.get("AVI_REPRO_INTERACTIVE_OUTPUT")
+    if interactive:
+        root = Path(interactive)
+        return (root if root.is_absolute() else REPO_ROOT / root) / "cache"
+    return RESULTS_DIR / "cache"
+
+
+# ---------------------------------------------------------------------------------------------
+# Fingerprints: a canonical byte stream of an input, hashed
+# ---------------------------------------------------------------------------------------------
+
+def _is_statespace(obj):
+    mod = type(obj).__module__ or ""
+    return mod.startswith("control.") and all(hasattr(obj, a) for a in ("A", "B", "C", "D", "dt"))
+
+
+def _file_digest(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _feed(h, obj, where="inputs"):
+    import numpy as np
+
+    if obj is None or isinstance(obj, (bool, np.bool_)):
+        h.update(f"<{obj if obj is None else bool(obj)}>".encode())
+    elif isinstance(obj, (int, np.integer)):
+        h.update(f"i{int(obj)};".encode())
+    elif isinstance(obj, (float, np.floating)):
+        h.update(f"f{float(obj).hex()};".encode())
+    elif isinstance(obj, (complex, np.complexfloating)):
+        h.update(f"c{complex(obj).real.hex()},{complex(obj).imag.hex()};".encode())
+    elif isinstance(obj, str):
+        b = obj.encode()
+        h.update(f"s{len(b)}:".encode() + b)
+    elif isinstance(obj, bytes):
+        h.update(f"b{len(obj)}:".encode() + obj)
+    elif isinstance(obj, np.ndarray):
+        if obj.dtype.hasobject:
+            _feed(h, obj.tolist(), where)
+            return
+        a = np.ascontiguousarray(obj)
+        h.update(f"a{a.dtype.str}{a.shape}:".encode() + a.tobytes())
+    elif isinstance(obj, Path):
+        p = obj.resolve()
+        if p.is_file():
+            h.update(f"file{p.name}:{_file_digest(p)};".encode())
+        elif p.is_dir():
+            files = sorted(q for q in p.rglob("*") if q.is_file())
+            h.update(f"dir{len(files)}:".encode())
+            for q in files:
+                h.update(f"{q.relative_to(p).as_posix()}={_file_digest(q)};".encode())
+        else:
+            raise ValueError(f"{where}: the file {obj} does not exist (a file input is keyed "
+                             "by its bytes)")
+    elif isinstance(obj, dict):
+        keys = list(obj)
+        if not all(isinstance(k, (str, int, float, bool, tuple)) or k is None for k in keys):
+            raise TypeError(f"{where}: dict keys must be strings, numbers or tuples, got "
+                            f"{sorted({type(k).__name__ for k in keys})}")
+        h.update(f"d{len(keys)}:".encode())
+        for k in sorted(keys, key=repr):
+            _feed(h, k, where)
+            _feed(h, obj[k], f"{where}[{k!r}]")
+    elif isinstance(obj, (list, tuple)):
+        h.update(f"{'l' if isinstance(obj, list) else 't'}{len(obj)}:".encode())
+        for i, x in enumerate(obj):
+            _feed(h, x, f"{where}[{i}]")
+    elif isinstance(obj, (set, frozenset)):
+        _feed(h, ("set", sorted(obj, key=repr)), where)
+    elif _is_statespace(obj):
+        h.update(b"ss:")
+        for m in (obj.A, obj.B, obj.C, obj.D):
+            _feed(h, np.asarray(m, dtype=float), where)
+        _feed(h, obj.dt, where)
+    elif hasattr(obj, "__cache_fingerprint__"):
+        h.update(f"obj{type(obj).__qualname__}:".encode())
+        _feed(h, obj.__cache_fingerprint__(), where)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        h.update(f"dc{type(obj).__qualname__}:".encode())
+        for fl in dataclasses.fields(obj):
+            _feed(h, getattr(obj, fl.name), f"{where}.{fl.name}")
+    else:
+        raise TypeError(f"{where}: cannot key a cache entry on a {type(obj).__name__}; pass the "
+                        "inputs that define it (numbers, strings, arrays, state-space models, "
+                        "file paths as pathlib.Path, dicts and lists of these)")
+
+
+def fingerprint(obj):
+    """SHA-256 (hex) of a canonical encoding of ``obj``.
+
+    Numbers are encoded exactly (floats by their hexadecimal form, so ``0.1`` and
+    ``0.1 + 1e-17`` differ), strings by their UTF-8 bytes, arrays by dtype, shape and bytes,
+    a ``control.StateSpace`` by its ``A, B, C, D`` and ``dt``, a :class:`pathlib.Path` by
+    the bytes of the file (or of every file of a folder, with their relative names), dicts
+    with their keys sorted, dataclasses field by field, and an object with a
+    ``__cache_fingerprint__()`` method by what that returns. Anything else is refused with a
+    ``TypeError``: a cache key must never depend on an object's identity.
+    """
+    h = hashlib.sha256()
+    _feed(h, obj)
+    return h.hexdigest()
+
+
+def source_fingerprint(package_dir=None):
+    """SHA-256 over the relative names and bytes of every ``.py`` file of the package."""
+    root = Path(package_dir) if package_dir is not None else PACKAGE_DIR
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        if "__pycache__" in p.parts:
+            continue
+        h.update(f"{p.relative_to(root).as_posix()}={_file_digest(p)};".encode())
+    return h.hexdigest()
+
+
+def _library_versions():
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0]}
+    for d in _LIBRARIES:
+        try:
+            out[d] = metadata.version(d)
+        except metadata.PackageNotFoundError:
+            out[d] = None
+    return out
+
+
+def entry_key(name, inputs):
+    """The key of the entry ``name`` for ``inputs``: the fingerprint of the name, the
+    inputs, the package's source and the library versions."""
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ValueError(f"a cache entry name is 1-64 letters, digits, '_', '.' or '-', "
+                         f"got {name!r}")
+    return fingerprint({"format": _FORMAT, "name": name, "inputs": inputs,
+                        "source": source_fingerprint(PACKAGE_DIR),
+                        "libraries": _library_versions()})
+
+
+# ---------------------------------------------------------------------------------------------
+# Serialisation: pickle, with control.StateSpace stored as its matrices and labels
+# ---------------------------------------------------------------------------------------------
+
+def _rebuild_statespace(A, B, C, D, dt, name, inputs, outputs, states):
+    import control
+
+    return control.StateSpace(A, B, C, D, dt, name=name, inputs=inputs, outputs=outputs,
+                              states=states)
+
+
+_SS_OWN = None
+
+
+def _statespace_own_attributes():
+    """The attributes a ``control.StateSpace`` sets itself (others were added by our code)."""
+    global _SS_OWN
+    if _SS_OWN is None:
+        import control
+
+        _SS_OWN = frozenset(vars(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])))
+    return _SS_OWN
+
+
+class _Pickler(pickle.Pickler):
+    def reducer_override(self, obj):
+        import control
+
+        if type(obj) is control.StateSpace:
+            own = _statespace_own_attributes()
+            extra = {k: v for k, v in vars(obj).items() if k not in own}
+            return (_rebuild_statespace,
+                    (obj.A, obj.B, obj.C, obj.D, obj.dt, obj.name, list(obj.input_labels),
+                     list(obj.output_labels), list(obj.state_labels)), extra or None)
+        return NotImplemented
+
+
+def dumps(obj):
+    """Pickle ``obj`` (``control.StateSpace`` objects, which do not pickle, are stored as
+    their matrices, time step and labels, plus any attribute our code attached to them)."""
+    buf = io.BytesIO()
+    _Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+    return buf.getvalue()
+
+
+def loads(data):
+    """The inverse of :func:`dumps`."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # python-control's notes on repeated labels
+        return pickle.loads(data)
+
+
+def _read(path, key):
+    """The product stored at ``path`` for ``key``; raises ValueError if it does not verify."""
+    raw = path.read_bytes()
+    head, sep, payload = raw.partition(b"\n")
+    if not sep:
+        raise ValueError("no header")
+    try:
+        header = json.loads(head)
+    except ValueError as err:
+        raise ValueError(f"unreadable header ({err})") from None
+    if header.get("format") != _FORMAT:
+        raise ValueError(f"format {header.get('format')!r}, expected {_FORMAT}")
+    if header.get("key") != key:
+        raise ValueError("the entry holds another key")
+    if header.get("size") != len(payload) or hashlib.sha256(payload).hexdigest() != header.get("sha256"):
+        raise ValueError("the payload does not match its checksum")
+    return loads(payload)
+
+
+def _write(path, name, key, payload):
+    header = json.dumps({"format": _FORMAT, "name": name, "key": key, "size": len(payload),
+                         "sha256": hashlib.sha256(payload).hexdigest(),
+                         "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(header + b"\n" + payload)
+        os.chmod(tmp, 0o644)           # like any other output file (mkstemp makes it private)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def cached(name, inputs, compute, check=None, directory=None):
+    """``compute()``, or the product stored for the same name and inputs.
+
+    Parameters
+    ----------
+    name : str
+        What the product is (``"subject"``, ``"monte_carlo"``); part of the key and of the
+        entry's file name.
+    inputs : object
+        Everything besides the package's source that determines the product (see
+        :func:`fingerprint` for what may appear): parameters, arrays, models, and data files
+        as :class:`pathlib.Path` (keyed by their bytes, not their names).
+    compute : callable
+        Called without arguments when there is no valid entry.
+    check : callable, optional
+        ``check(product)`` raises (or returns False) when a product is not fit to be used;
+        applied to what is read back (a failure recomputes) and to what ``compute`` returns
+        (a failure is an error: nothing is stored).
+    directory : str or Path, optional
+        The cache folder (default :func:`cache_dir`).
+
+    Returns
+    -------
+    The product.
+    """
+    if not callable(compute):
+        raise TypeError("compute must be a callable taking no arguments")
+    t0 = time.perf_counter()
+    if not enabled():
+        if not isinstance(name, str) or not _NAME.match(name):
+            entry_key(name, None)                 # the same error for a bad name
+        out = compute()
+        _EVENTS.append(CacheEvent(name, "", "off", time.perf_counter() - t0))
+        return out
+    key = entry_key(name, inputs)
+    path = Path(directory if directory is not None else cache_dir()) / f"{name}-{key[:40]}.pkl"
+    status, reason = "miss", ""
+    if path.exists():
+        try:
+            out = _read(path, key)
+            if check is not None and check(out) is False:
+                raise ValueError("the stored product fails its check")
+            _EVENTS.append(CacheEvent(name, key, "hit", time.perf_counter() - t0))
+            return out
+        except Exception as err:  # unreadable, corrupt, or wrong: recompute
+            status, reason = "recomputed", f"{type(err).__name__}: {err}"
+    out = compute()
+    if check is not None and check(out) is False:
+        raise ValueError(f"the computed {name} fails its check; nothing was cached")
+    try:
+        payload = dumps(out)
+    except (pickle.PicklingError, TypeError, AttributeError) as err:
+        raise TypeError(f"the product {name!r} cannot be cached: {err}") from err
+    _write(path, name, key, payload)
+    _EVENTS.append(CacheEvent(name, key, status, time.perf_counter() - t0, reason))
+    return out
