@@ -8,8 +8,10 @@ Usage::
 
 Writes under the output folder: ``notebooks/`` (executed copies), ``html/`` (an HTML export
 of each), ``figures/``, ``values/`` (written by the notebooks themselves),
-``comparison.csv`` and ``summary.md``, ``verdicts.csv`` and ``verdicts.md`` (the ledger) and
-``run.json`` (what this run did). Parameter names are checked against every selected
+``comparison.csv`` and ``summary.md``, ``verdicts.csv`` and ``verdicts.md`` (the ledger),
+``run.json`` (what this run did) and ``cache/``: expensive products shared between notebooks
+and runs, keyed by everything that determines them (:mod:`avi_helpers.cache`; ``--no-cache``
+computes everything afresh). Parameter names are checked against every selected
 notebook's ``parameters`` cell before anything runs; a failing notebook is reported with
 its cell and error, the others still run, and the exit status is non-zero.
 
@@ -25,6 +27,7 @@ numbers are not set beside ours.
 
 import argparse
 import ast
+import contextlib
 import json
 import os
 import shutil
@@ -33,6 +36,7 @@ import time
 import uuid
 from pathlib import Path
 
+from .cache import ENV_DIR, ENV_OFF
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
 from .values import (code_provenance, file_sha256, load_values, now_iso, write_comparison,
                      write_ledger)
@@ -183,11 +187,41 @@ def _export_html(nb_path, html_path):
     Path(html_path).write_text(body)
 
 
-def _execute(nb, out, params, cwd, progress):
-    """Run one notebook with papermill; return ``(error text or None, seconds, started)``."""
+@contextlib.contextmanager
+def _environment(env):
+    """Set (value) or unset (None) environment variables for the kernels started inside."""
+    saved = {k: os.environ.get(k) for k in env}
+    try:
+        for k, v in env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _cache_environment(root, use_cache):
+    """What the kernels see of the cache: its folder under the output folder, or the off switch."""
+    return {ENV_DIR: str(Path(root) / "cache"), ENV_OFF: None if use_cache else "1"}
+
+
+def _execute(nb, out, params, cwd, progress, env=None):
+    """Run one notebook with papermill (its kernel sees ``env`` in its environment); return
+    ``(error text or None, seconds, started)``."""
+    started, t0 = now_iso(), time.perf_counter()
+    with _environment(env or {}):
+        return _execute_here(nb, out, params, cwd, progress, started, t0)
+
+
+def _execute_here(nb, out, params, cwd, progress, started, t0):
     import papermill as pm
 
-    started, t0 = now_iso(), time.perf_counter()
     try:
         # the kernel's own log stays at errors: its start-up notice about local TCP
         # transport is noise in a headless run (notebook output and warnings are unaffected)
@@ -203,7 +237,7 @@ def _execute(nb, out, params, cwd, progress):
 
 
 def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DIR, html=True,
-        progress=True, log=print, jobs=1):
+        progress=True, log=print, jobs=1, use_cache=True):
     """Execute notebooks; return ``{stem: None or error text}``.
 
     Parameters
@@ -218,6 +252,10 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         Notebooks executed at once, each in its own kernel (the notebooks are independent).
         With more than one, progress bars are off and each notebook's report is printed in
         notebook order once it has finished; outputs are the same as with ``jobs=1``.
+    use_cache : bool
+        Let the notebooks share expensive products through the cache in
+        ``<output folder>/cache`` (:mod:`avi_helpers.cache`); False computes everything
+        afresh and neither reads nor writes the cache.
     """
     params = dict(params or {})
     if "output_dir" in params:
@@ -240,11 +278,12 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             shutil.move(str(values_file), values_dir / "previous" / values_file.name)
     tasks = {nb: (nb, root / "notebooks" / nb.name, dict(per_nb[nb], output_dir=str(root)),
                   Path(notebooks_dir)) for nb in notebooks}
+    env = _cache_environment(root, use_cache)
     results = {}
     if jobs == 1 or len(notebooks) == 1:
         for nb in notebooks:
             log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
-            results[nb] = _execute(*tasks[nb], progress)
+            results[nb] = _execute(*tasks[nb], progress, env)
             _report(results[nb], log)
     else:
         import concurrent.futures as cf
@@ -253,7 +292,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         log(f"== {len(notebooks)} notebooks, {min(jobs, len(notebooks))} at a time")
         with cf.ProcessPoolExecutor(max_workers=min(jobs, len(notebooks)),
                                     mp_context=mp.get_context("spawn")) as pool:
-            futures = {nb: pool.submit(_execute, *tasks[nb], False) for nb in notebooks}
+            futures = {nb: pool.submit(_execute, *tasks[nb], False, env) for nb in notebooks}
             for nb in notebooks:                      # reported in notebook order
                 results[nb] = futures[nb].result()
                 log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
@@ -285,7 +324,9 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             _stamp(out, prov)
             if html:
                 _export_html(out, root / "html" / f"{nb.stem}.html")
-    (root / "run.json").write_text(json.dumps({"run_id": run_id, "notebooks": manifest},
+    cache_state = env[ENV_DIR] if use_cache else "off"
+    (root / "run.json").write_text(json.dumps({"run_id": run_id, "cache": cache_state,
+                                               "notebooks": manifest},
                                               indent=1, default=str) + "\n")
     all_stems = [b.stem for b in find_notebooks(None, notebooks_dir)]
     rows = write_comparison(values_dir, root, run_id=run_id, failed=[k for k, v in status.items() if v],
@@ -314,13 +355,15 @@ def main(argv=None):
     ap.add_argument("-o", "--output-dir", default=str(RESULTS_DIR.relative_to(REPO_ROOT)),
                     help="output folder (default: results/ in the repository)")
     ap.add_argument("--no-html", action="store_true", help="skip the HTML export")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="compute everything afresh: neither read nor write <output>/cache")
     ap.add_argument("-j", "--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="notebooks run at once, one kernel each (default: 2, or 1 on one core)")
     args = ap.parse_args(argv)
     params = {k: parse_value(v) for k, v in args.parameter}
     try:
         status = run(args.notebooks, params, args.output_dir, html=not args.no_html,
-                     jobs=args.jobs, progress=args.jobs == 1)
+                     jobs=args.jobs, progress=args.jobs == 1, use_cache=not args.no_cache)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

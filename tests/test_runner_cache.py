@@ -1,0 +1,72 @@
+"""The runner gives its notebooks a cache under the output folder, or none with --no-cache;
+a product a notebook cached is found by the next run with the same inputs, and is not
+found when an input changes."""
+
+import json
+
+import nbformat
+import pytest
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+from avi_helpers import reproduce
+
+BODY = """
+import json, os, pathlib
+from avi_helpers.cache import cached, events, enabled, cache_dir
+calls = []
+value = cached("runner_test", {"x": x}, lambda: calls.append(1) or {"twice": 2 * x})
+info = {"enabled": enabled(), "dir": str(cache_dir()), "computed": len(calls),
+        "value": value["twice"], "status": events()[-1].status}
+(pathlib.Path(output_dir) / "cache_info.json").write_text(json.dumps(info))
+"""
+
+
+@pytest.fixture
+def cache_notebook(tmp_path):
+    d = tmp_path / "nbs"
+    d.mkdir()
+    nb = new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    p = new_code_cell("output_dir = 'results'  # out\nx = 1.0  # a parameter")
+    p.metadata["tags"] = ["parameters"]
+    nb.cells = [new_markdown_cell("# t"), p, new_code_cell(BODY)]
+    nbformat.write(nb, d / "01_cache.ipynb")
+    return d
+
+
+def _run(nbs, out, use_cache=True, **params):
+    status = reproduce.run(params=params, output_dir=out, notebooks_dir=nbs, html=False,
+                           progress=False, log=lambda *a: None, use_cache=use_cache)
+    assert status == {"01_cache": None}, status
+    return json.loads((out / "cache_info.json").read_text())
+
+
+def test_runs_share_the_cache_of_their_output_folder(cache_notebook, tmp_path):
+    out = tmp_path / "out"
+    first = _run(cache_notebook, out)
+    assert first["enabled"] and first["dir"] == str(out / "cache")
+    assert (first["status"], first["computed"], first["value"]) == ("miss", 1, 2.0)
+    second = _run(cache_notebook, out)
+    assert (second["status"], second["computed"], second["value"]) == ("hit", 0, 2.0)
+    changed = _run(cache_notebook, out, x=2.5)
+    assert (changed["status"], changed["computed"], changed["value"]) == ("miss", 1, 5.0)
+    assert len(list((out / "cache").glob("runner_test-*.pkl"))) == 2
+    assert json.loads((out / "run.json").read_text())["cache"] == str(out / "cache")
+
+
+def test_no_cache_computes_and_writes_nothing(cache_notebook, tmp_path):
+    out = tmp_path / "out"
+    _run(cache_notebook, out)
+    off = _run(cache_notebook, out, use_cache=False)
+    assert not off["enabled"] and (off["status"], off["computed"]) == ("off", 1)
+    assert len(list((out / "cache").glob("*.pkl"))) == 1
+    assert json.loads((out / "run.json").read_text())["cache"] == "off"
+
+
+def test_no_cache_option_of_the_command_line(cache_notebook, tmp_path, monkeypatch):
+    seen = {}
+    monkeypatch.setattr(reproduce, "run", lambda *a, **k: seen.update(k) or {})
+    assert reproduce.main(["--no-cache", "-o", str(tmp_path)]) == 0
+    assert seen["use_cache"] is False
+    assert reproduce.main(["-o", str(tmp_path)]) == 0
+    assert seen["use_cache"] is True
