@@ -108,9 +108,13 @@ def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders):
                 orders=tried + [n_full])
 
 
-def spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spec, synth_kw):
+def spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spec, synth_kw,
+                  use_cache=True):
     """The elliptic weight family for each filter order in ``weight_orders``, verified
     synthesis on ``G``, then :func:`controller_order_search` on the complete model ``G_full``.
+
+    ``use_cache``: take the result from the cache (:func:`avi_helpers.cache.cached`) when
+    the same search was run before with the same source (off with ``AVI_REPRO_NO_CACHE=1``).
 
     Returns
     -------
@@ -120,6 +124,25 @@ def spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spe
         controller order meeting (40) in full on ``G_full``; ties go to the lower weight order;
         None if none does), ``scope`` (dict).
     """
+    run = lambda: _spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spec,
+                                 synth_kw)
+    if not use_cache:
+        return run()
+    inputs = {"G": G, "G_full": G_full, "params": params, "weight_orders": list(weight_orders),
+              "controller_orders": list(controller_orders), "f_hz": np.asarray(f_hz, dtype=float),
+              "spec": spec, "synth_kw": synth_kw}
+    wos = [int(wo) for wo in weight_orders]
+    return _cached("spec40_search", inputs, run,
+                   lambda r: [x["weight_order"] for x in r["runs"]] == wos)
+
+
+def _cached(name, inputs, run, check):
+    from .cache import cached
+
+    return cached(name, inputs, run, check=lambda r: isinstance(r, dict) and bool(check(r)))
+
+
+def _spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spec, synth_kw):
     runs = []
     for wo in weight_orders:
         p = copy.deepcopy(params)
@@ -148,7 +171,7 @@ def spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spe
     return dict(runs=runs, best=best, scope=scope)
 
 
-def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
+def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, use_cache=True):
     """The same design effort for several loops.
 
     Parameters
@@ -159,6 +182,9 @@ def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
         Elliptic weight parameters (:func:`avi_helpers.weights.elliptic_weights`).
     rolloffs : dict
         Sensor -> list of ``(W2_roll_gain, W2_roll_hz)`` tried (``(0, None)``: none).
+    use_cache : bool
+        Take the result from the cache (:func:`avi_helpers.cache.cached`) when the same
+        search was run before with the same source (off with ``AVI_REPRO_NO_CACHE=1``).
 
     Returns
     -------
@@ -168,6 +194,19 @@ def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
         ``best`` (sensor -> the stable row with the lowest worst in-band ``|S0|``),
         ``scope`` (dict).
     """
+    run = lambda: _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw)
+    if not use_cache:
+        return run()
+    inputs = {"cases": [{k: c[k] for k in ("sensor", "kind", "G", "G_full")} for c in cases],
+              "params": params, "rolloffs": rolloffs, "f_hz": np.asarray(f_hz, dtype=float),
+              "spec": spec, "synth_kw": synth_kw}
+    expect = [(c["sensor"], c["kind"], c["G"].nstates, (float(g), fr))
+              for c in cases for g, fr in rolloffs[c["sensor"]]]
+    return _cached("sensor_search", inputs, run,
+                   lambda r: [(x["sensor"], x["kind"], x["order"], x["roll"]) for x in r["rows"]] == expect)
+
+
+def _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
     rows = []
     w = 2 * np.pi * np.asarray(f_hz, dtype=float)
     full_resp = {}

@@ -148,6 +148,11 @@ class ParametricFamily:
         self._g = float(self._pv["gravity"])
         self._zeta = float(self._pv["subframe"]["zeta_flex"])
 
+    def __cache_fingerprint__(self):
+        """What defines the family, for :mod:`avi_helpers.cache`."""
+        return {"params": self.params, "subframe": self.subframe,
+                "parameters": [p.path for p in self.parameters]}
+
     @property
     def n_params(self):
         """Number of perturbed scalars."""
@@ -367,7 +372,8 @@ def _plant_frf(plant, w, system, rtol=1e-5):
 
 
 def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 200.0),
-                n_band=200, wide_hz=(1.0, 1000.0), n_wide=400, factors=None, exact=False):
+                n_band=200, wide_hz=(1.0, 1000.0), n_wide=400, factors=None, exact=False,
+                use_cache=True):
     """Monte Carlo over the mount and bushing stiffness and damping.
 
     Parameters
@@ -390,6 +396,11 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
     exact : bool
         Rebuild each plant with :meth:`ParametricFamily.rebuild_exact` (slow) instead of
         :meth:`ParametricFamily.rebuild`.
+    use_cache : bool
+        Take the result from the cache (:func:`avi_helpers.cache.cached`) when the same
+        study (family, controllers, factors, grids) was computed before with the same
+        source; ``extra["cache"]`` says whether it was (``"hit"``). Off with
+        ``AVI_REPRO_NO_CACHE=1``.
 
     Returns
     -------
@@ -414,10 +425,35 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
         factors = np.atleast_2d(np.asarray(factors, dtype=float))
         if factors.shape[1] != family.n_params:
             raise ValueError(f"factors must have {family.n_params} columns, got {factors.shape[1]}")
-    f_band = np.geomspace(lo, hi, int(n_band))
-    f_wide = np.geomspace(wlo, whi, int(n_wide))
-    w_band, w_wide = 2 * np.pi * f_band, 2 * np.pi * f_wide
     names = list(controllers)
+    inputs = {"family": family, "names": names, "controllers": {nm: controllers[nm] for nm in names},
+              "factors": factors, "band_hz": (lo, hi), "n_band": int(n_band),
+              "wide_hz": (wlo, whi), "n_wide": int(n_wide), "exact": bool(exact),
+              "seed": seed, "spread": float(spread)}
+    run = lambda: _monte_carlo(family, controllers, names, factors, (lo, hi), int(n_band),
+                               (wlo, whi), int(n_wide), exact, seed, spread)
+    if not use_cache:
+        return run()
+    from .cache import cached, events
+
+    def check(r):
+        return (isinstance(r, MonteCarloResult) and r.controllers == names
+                and np.array_equal(r.factors, factors)
+                and all(a.shape == (factors.shape[0], len(names))
+                        for a in (r.stable, r.max_real_pole, r.min_damping, r.s_band_max_db,
+                                  r.s_peak_db)))
+
+    res = cached("monte_carlo", inputs, run, check=check)
+    res.extra = dict(res.extra, cache=events()[-1].status)
+    return res
+
+
+def _monte_carlo(family, controllers, names, factors, band_hz, n_band, wide_hz, n_wide, exact,
+                 seed, spread):
+    """The loop of :func:`monte_carlo` (arguments checked there)."""
+    f_band = np.geomspace(*band_hz, n_band)
+    f_wide = np.geomspace(*wide_hz, n_wide)
+    w_band, w_wide = 2 * np.pi * f_band, 2 * np.pi * f_wide
     ctrls = []
     for nm in names:
         Fm = controller_matrices(controllers[nm])
