@@ -42,8 +42,12 @@ browser:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	  else echo "the JupyterLab browser test needs Chromium at $(CHROMIUM): install Debian's chromium package, or set CHROMIUM=/path/to/chromium"; exit 1; fi; }
 
+# Every notebook is executed once per run in the paper's configuration (the shared default run
+# of tests/conftest.py, which the baseline, determinism and notebook-execution tests read), on
+# two pytest workers. TEST_ARGS adds pytest options (e.g. TEST_ARGS="-n 0" for one process).
+TEST_ARGS ?=
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not browser" tests --nbval-lax --nbval-current-env notebooks
+	$(BIN)/python -m pytest -q -m "not browser" -n 2 $(TEST_ARGS) tests
 
 # JupyterLab driven in a real headless Chromium (slow: every notebook through the UI).
 test-browser: $(STAMP) browser

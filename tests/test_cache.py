@@ -113,14 +113,17 @@ def test_corrupt_or_foreign_entry_is_recomputed(tmp_path, counter, damage):
 
 def test_check_rejects_a_stored_product(tmp_path, counter):
     calls, compute = counter
-    cache.cached("thing", {}, compute(), directory=tmp_path)
-    seen = []
-    reject_first = lambda o: bool(seen) or seen.append(o) or False    # refuses the stored one only
-    cache.cached("thing", {}, compute(), directory=tmp_path, check=reject_first)
-    assert len(calls) == 2 and len(seen) == 1 and cache.events()[-1].status == "recomputed"
+    version = iter(range(1, 10))
+    make = lambda: {"version": next(version)}
+    cache.cached("thing", {}, make, directory=tmp_path)                     # version 1 stored
+    newer = lambda o: o["version"] > 1
+    out = cache.cached("thing", {}, make, directory=tmp_path, check=newer)
+    assert out == {"version": 2} and cache.events()[-1].status == "recomputed"
+    assert cache.cached("thing", {}, make, directory=tmp_path, check=newer) == {"version": 2}
+    assert cache.events()[-1].status == "hit"
     with pytest.raises(ValueError, match="fails its check"):
         cache.cached("other", {}, compute(), directory=tmp_path, check=lambda o: False)
-    assert not list(tmp_path.glob("other-*"))
+    assert not list(tmp_path.glob("other-*.pkl"))
 
 
 def test_off_switch_computes_and_writes_nothing(tmp_path, counter, monkeypatch):
@@ -198,3 +201,45 @@ def test_subject_is_cached_and_keyed_on_its_inputs(tmp_path, monkeypatch):
     changed = load_subject(copy)
     assert cache.events()[-1].status == "miss"
     assert not np.array_equal(np.asarray(changed.plants["force_flex"].A), np.asarray(u.plants["force_flex"].A))
+
+
+def test_monte_carlo_is_cached_on_its_inputs(tmp_path, monkeypatch):
+    from avi_helpers import uncertainty as unc
+
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    family = unc.ParametricFamily(subframe="rigid")
+    F = {"k": control.ss([[-300.0]], [[1.0]], [[200.0]], [[0.5]])}
+    kw = dict(n=3, spread=0.2, seed=5, n_band=20, n_wide=30)
+    fresh = unc.monte_carlo(family, F, use_cache=False, **kw)
+    first = unc.monte_carlo(family, F, **kw)
+    again = unc.monte_carlo(family, F, **kw)
+    assert (first.extra["cache"], again.extra["cache"]) == ("miss", "hit")
+    for r in (first, again):
+        for a in ("factors", "stable", "max_real_pole", "min_damping", "s_band_max_db", "s_peak_db"):
+            assert np.array_equal(getattr(r, a), getattr(fresh, a), equal_nan=True), a
+    F2 = {"k": control.ss([[-300.0]], [[1.0]], [[200.0]], [[0.5 + 1e-12]])}
+    assert unc.monte_carlo(family, F2, **kw).extra["cache"] == "miss"
+    assert unc.monte_carlo(family, F, **dict(kw, seed=6)).extra["cache"] == "miss"
+    p = family.params
+    other = unc.ParametricFamily(p, subframe="rigid", bushings=["RHS", "LHS"])
+    assert unc.monte_carlo(other, F, **kw).extra["cache"] == "miss"
+
+
+def test_two_processes_share_one_computation(tmp_path):
+    """While one process computes an entry, another asking for the same key waits and reads it."""
+    import subprocess
+    import sys
+
+    log = tmp_path / "computed.txt"
+    code = ("import os, sys, time\n"
+            "os.environ.pop('AVI_REPRO_NO_CACHE', None)\n"
+            "from avi_helpers.cache import cached, events\n"
+            f"def work():\n    open({str(log)!r}, 'a').write('x')\n    time.sleep(1.5)\n    return 42\n"
+            f"v = cached('shared', {{'k': 1}}, work, directory={str(tmp_path / 'c')!r})\n"
+            "print(v, events()[-1].status)\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = sorted(p.communicate(timeout=120)[0].split() for p in procs)
+    assert all(p.returncode == 0 for p in procs)
+    assert log.read_text() == "x"
+    assert outs == [["42", "hit"], ["42", "miss"]]
