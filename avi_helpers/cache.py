@@ -10,7 +10,8 @@ What is read back is verified before it is returned: the entry's header must nam
 key, and the SHA-256 of its payload must match the one written beside it. An entry that fails
 either check, or cannot be read, is recomputed and rewritten; a product is never returned
 from an entry that does not verify. Entries are written to a temporary file and renamed, so
-two notebooks running at once never see half an entry.
+two notebooks running at once never see half an entry; while one process computes an entry,
+another that asks for the same key waits for it (a lock file beside the entry) and reads it.
 
 Where the cache lives: the folder in ``AVI_REPRO_CACHE_DIR`` (the headless runner sets it
 to ``<output folder>/cache``); else ``cache/`` under the interactive output folder
@@ -28,6 +29,7 @@ Usage::
                      lambda: build_the_subject(...))
 """
 
+import contextlib
 import dataclasses
 import hashlib
 import io
@@ -359,16 +361,53 @@ def cached(name, inputs, compute, check=None, directory=None):
         return out
     key = entry_key(name, inputs)
     path = Path(directory if directory is not None else cache_dir()) / f"{name}-{key[:40]}.pkl"
-    status, reason = "miss", ""
-    if path.exists():
-        try:
-            out = _read(path, key)
-            if check is not None and check(out) is False:
-                raise ValueError("the stored product fails its check")
+    out, reason = _load(path, key, check)
+    if reason is None:
+        _EVENTS.append(CacheEvent(name, key, "hit", time.perf_counter() - t0))
+        return out
+    # one process computes an entry while the others that want it wait, then read it (two
+    # notebooks running at once share one computation)
+    with _entry_lock(path):
+        out, again = _load(path, key, check)
+        if again is None:
             _EVENTS.append(CacheEvent(name, key, "hit", time.perf_counter() - t0))
             return out
-        except Exception as err:  # unreadable, corrupt, or wrong: recompute
-            status, reason = "recomputed", f"{type(err).__name__}: {err}"
+        return _compute(name, key, compute, check, path, t0, reason or again)
+
+
+def _load(path, key, check):
+    """``(product, None)`` if the entry at ``path`` verifies, else ``(None, reason)`` (``""``:
+    there is no entry)."""
+    if not path.exists():
+        return None, ""
+    try:
+        out = _read(path, key)
+        if check is not None and check(out) is False:
+            raise ValueError("the stored product fails its check")
+    except Exception as err:  # unreadable, corrupt, or wrong: recompute
+        return None, f"{type(err).__name__}: {err}"
+    return out, None
+
+
+@contextlib.contextmanager
+def _entry_lock(path):
+    """An exclusive lock on ``<entry>.lock`` (POSIX ``flock``; no lock where there is none)."""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _compute(name, key, compute, check, path, t0, reason):
+    status = "recomputed" if reason else "miss"
     out = compute()
     if check is not None and check(out) is False:
         raise ValueError(f"the computed {name} fails its check; nothing was cached")

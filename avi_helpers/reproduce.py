@@ -250,8 +250,10 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         Output root (default ``results/``); passed to the notebooks as ``output_dir``.
     jobs : int
         Notebooks executed at once, each in its own kernel (the notebooks are independent).
-        With more than one, progress bars are off and each notebook's report is printed in
-        notebook order once it has finished; outputs are the same as with ``jobs=1``.
+        With more than one, progress bars are off, the notebooks start longest first (by the
+        times of the previous run into the same folder, else highest number first) and each
+        notebook's report is printed in notebook order once it has finished; outputs are the
+        same as with ``jobs=1``.
     use_cache : bool
         Let the notebooks share expensive products through the cache in
         ``<output folder>/cache`` (:mod:`avi_helpers.cache`); False computes everything
@@ -269,6 +271,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
     root, _, values_dir = output_dirs(output_dir if output_dir is not None else RESULTS_DIR)
     for sub in ("notebooks", "html"):
         (root / sub).mkdir(exist_ok=True)
+    previous = _previous_seconds(root / "run.json")
     run_id = f"{now_iso()}-{uuid.uuid4().hex[:8]}"
     code = code_provenance()
     for nb in notebooks:                              # earlier values are never shown as current
@@ -292,7 +295,10 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         log(f"== {len(notebooks)} notebooks, {min(jobs, len(notebooks))} at a time")
         with cf.ProcessPoolExecutor(max_workers=min(jobs, len(notebooks)),
                                     mp_context=mp.get_context("spawn")) as pool:
-            futures = {nb: pool.submit(_execute, *tasks[nb], False, env) for nb in notebooks}
+            # longest first (by the previous run's times, else the later notebooks first),
+            # so that the longest notebook does not start last
+            futures = {nb: pool.submit(_execute, *tasks[nb], False, env)
+                       for nb in _longest_first(notebooks, previous)}
             for nb in notebooks:                      # reported in notebook order
                 results[nb] = futures[nb].result()
                 log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
@@ -335,6 +341,27 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
     verdicts = write_ledger(values_dir, root)
     log(f"== {len(verdicts)} verdicts on the paper: {root / 'verdicts.md'}")
     return status
+
+
+def _previous_seconds(run_json):
+    """``{stem: seconds}`` of the notebooks that ran without error in the run recorded in
+    ``run_json`` (empty if there is none or it cannot be read)."""
+    from datetime import datetime
+
+    try:
+        books = json.loads(Path(run_json).read_text())["notebooks"]
+        return {stem: (datetime.fromisoformat(r["finished"])
+                       - datetime.fromisoformat(r["started"])).total_seconds()
+                for stem, r in books.items() if r.get("status") == "ok"}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def _longest_first(notebooks, seconds):
+    """The notebooks in the order to start them: known times longest first, then the ones
+    with no time, highest number first."""
+    known = sorted((nb for nb in notebooks if nb.stem in seconds), key=lambda nb: -seconds[nb.stem])
+    return known + sorted((nb for nb in notebooks if nb.stem not in seconds), reverse=True)
 
 
 def _report(result, log):

@@ -70,3 +70,21 @@ def test_no_cache_option_of_the_command_line(cache_notebook, tmp_path, monkeypat
     assert seen["use_cache"] is False
     assert reproduce.main(["-o", str(tmp_path)]) == 0
     assert seen["use_cache"] is True
+
+
+def test_parallel_runs_start_the_longest_notebook_first(tmp_path):
+    from pathlib import Path
+
+    books = [Path(f"{i:02d}_x.ipynb") for i in range(1, 6)]
+    assert reproduce._longest_first(books, {}) == books[::-1]
+    secs = {"01_x": 3.0, "03_x": 30.0, "04_x": 12.0}
+    assert [b.stem for b in reproduce._longest_first(books, secs)] == ["03_x", "04_x", "01_x", "05_x", "02_x"]
+    run = {"notebooks": {"01_x": {"status": "ok", "started": "2026-01-01T10:00:00+00:00",
+                                  "finished": "2026-01-01T10:00:04.5+00:00"},
+                         "02_x": {"status": "failed", "started": "2026-01-01T10:00:00+00:00",
+                                  "finished": "2026-01-01T10:00:09+00:00"}}}
+    (tmp_path / "run.json").write_text(json.dumps(run))
+    assert reproduce._previous_seconds(tmp_path / "run.json") == {"01_x": 4.5}
+    (tmp_path / "bad.json").write_text("{")
+    assert reproduce._previous_seconds(tmp_path / "bad.json") == {}
+    assert reproduce._previous_seconds(tmp_path / "missing.json") == {}
