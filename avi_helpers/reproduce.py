@@ -219,20 +219,29 @@ def _execute(nb, out, params, cwd, progress, env=None):
         return _execute_here(nb, out, params, cwd, progress, started, t0)
 
 
+#: Attempts to start a notebook's kernel: a kernel that dies before it answers (for example
+#: when another program took the port it was given) is started again; no cell has run then.
+KERNEL_START_ATTEMPTS = 3
+
+
 def _execute_here(nb, out, params, cwd, progress, started, t0):
     import papermill as pm
 
-    try:
-        # the kernel's own log stays at errors: its start-up notice about local TCP
-        # transport is noise in a headless run (notebook output and warnings are unaffected)
-        pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name="python3",
-                            cwd=str(cwd), progress_bar=progress,
-                            extra_arguments=["--IPKernelApp.log_level=ERROR"])
-        err = None
-    except pm.PapermillExecutionError as exc:
-        err = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
-    except Exception as exc:  # kernel died, bad notebook file, ...
-        err = f"{type(exc).__name__}: {exc}"
+    for attempt in range(KERNEL_START_ATTEMPTS):
+        try:
+            # the kernel's own log stays at errors: its start-up notice about local TCP
+            # transport is noise in a headless run (notebook output and warnings are unaffected)
+            pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name="python3",
+                                cwd=str(cwd), progress_bar=progress,
+                                extra_arguments=["--IPKernelApp.log_level=ERROR"])
+            err = None
+        except pm.PapermillExecutionError as exc:
+            err = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
+        except Exception as exc:  # kernel died, bad notebook file, ...
+            err = f"{type(exc).__name__}: {exc}"
+            if "Kernel died before replying to kernel_info" in str(exc):
+                continue
+        break
     return err, time.perf_counter() - t0, started
 
 

@@ -11,8 +11,12 @@ nominal subframe basis, closed-loop poles, worst in-band |S0| on 200 points), ag
 plain route (the whole engine model built again, ``control.frequency_response`` of the
 closed-loop S); ratio of the per-plant medians over the same samples.
 
-``reproduce_all``: every notebook headless, two at a time (``make reproduce``'s default),
-against one at a time; medians of 3 whole runs each.
+``reproduce_all``: every notebook headless, one at a time with the cache off (the baseline),
+against two at a time with the cache (``make reproduce``'s default), from an empty cache
+(``cold_s``) and again into the same folder (``ours_s``, warm); medians of 3 rounds.
+
+``reproduce_memory``: the peak memory (PSS summed over the process tree) of one whole
+``python -m avi_helpers.reproduce`` run, HTML included, from an empty cache.
 
 ``frf_84_1e4``: frequency response of a synthetic 84-state lightly damped modal model
 (41 mode pairs from 4 to 1900 Hz plus 2 real poles, D = 1) at 1e4 frequencies, by the
@@ -23,6 +27,7 @@ import json
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import control
 import numpy as np
@@ -103,40 +108,112 @@ def bench_monte_carlo(n=20):
             "repeats": n, "per_500_plants_s": 500 * ours_s}
 
 
+def _numbers(values_dir):
+    """``{(notebook, key): float}`` of a run's reproduced numbers (timings left out)."""
+    out = {}
+    for path in sorted(Path(values_dir).glob("[0-9][0-9]_*.json")):
+        for key, v in json.loads(path.read_text())["values"].items():
+            x = v["reproduced"]
+            if isinstance(x, float) and not key.endswith("_seconds") and np.isfinite(x):
+                out[(path.stem, key)] = x
+    return out
+
+
+def _max_rel_diff(a, b):
+    if set(a) != set(b):
+        raise RuntimeError(f"the runs hold different values: {sorted(set(a) ^ set(b))[:5]}")
+    return max((abs(a[k] - b[k]) / max(abs(a[k]), 1e-300) for k in a if a[k] != b[k]), default=0.0)
+
+
 def bench_reproduce_all(repeat=3):
-    """Every notebook headless (no HTML): one at a time (the baseline) against two at a time,
-    each into a fresh folder; medians over ``repeat`` runs of each, interleaved."""
+    """Every notebook headless (no HTML): the baseline one at a time with the cache off, ours
+    two at a time with the cache, from an empty cache (``cold``) and once more into the same
+    output folder (``warm``: every cached product found). Medians over ``repeat`` rounds;
+    ``max_rel_err`` is the largest relative difference of any reproduced number between the
+    serial uncached run and the warm cached one."""
     import tempfile
 
     from avi_helpers import reproduce
 
-    times = {1: [], 2: []}
+    def one(out, jobs, use_cache):
+        t0 = time.perf_counter()
+        status = reproduce.run(None, {}, output_dir=out, html=False, progress=False,
+                               log=lambda *a: None, jobs=jobs, use_cache=use_cache)
+        if any(status.values()):
+            raise RuntimeError(f"a notebook failed: {status}")
+        return time.perf_counter() - t0
+
+    times = {"serial": [], "cold": [], "warm": []}
+    err = 0.0
     for _ in range(repeat):
-        for jobs in (1, 2):
-            with tempfile.TemporaryDirectory() as out:
-                t0 = time.perf_counter()
-                status = reproduce.run(None, {}, output_dir=out, html=False, progress=False,
-                                       log=lambda *a: None, jobs=jobs)
-                times[jobs].append(time.perf_counter() - t0)
-                if any(status.values()):
-                    raise RuntimeError(f"a notebook failed: {status}")
-    base_s, ours_s = statistics.median(times[1]), statistics.median(times[2])
-    return {"ours_s": ours_s, "baseline_s": base_s, "ratio": base_s / ours_s, "max_rel_err": 0.0,
-            "repeats": repeat}
+        with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+            times["serial"].append(one(a, 1, False))
+            times["cold"].append(one(b, 2, True))
+            times["warm"].append(one(b, 2, True))
+            err = max(err, _max_rel_diff(_numbers(Path(a) / "values"), _numbers(Path(b) / "values")))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    return {"ours_s": med["warm"], "baseline_s": med["serial"], "ratio": med["serial"] / med["warm"],
+            "cold_s": med["cold"], "cold_ratio": med["serial"] / med["cold"], "max_rel_err": err,
+            "repeats": repeat, "runs_s": times}
+
+
+def bench_reproduce_memory(interval=0.1):
+    """Peak memory of ``python -m avi_helpers.reproduce`` (every notebook, HTML included,
+    empty cache): the largest sum over the process tree (runner, workers, kernels) of the
+    proportional set size (PSS: shared library pages divided among the processes that map
+    them; RSS where PSS is not available), sampled every ``interval`` seconds."""
+    import subprocess
+    import tempfile
+
+    import psutil
+
+    def tree_mb(proc):
+        total = 0
+        for p in [proc] + proc.children(recursive=True):
+            try:
+                mi = p.memory_full_info()
+                total += getattr(mi, "pss", mi.rss)
+            except (psutil.NoSuchProcess, psutil.AccessDenied):
+                pass
+        return total / 2**20
+
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "avi_helpers.reproduce", "-o", out],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        ps, peak = psutil.Process(proc.pid), 0.0
+        while proc.poll() is None:
+            try:
+                peak = max(peak, tree_mb(ps))
+            except psutil.NoSuchProcess:
+                break
+            time.sleep(interval)
+        wall = time.perf_counter() - t0
+        if proc.returncode:
+            raise RuntimeError(f"make reproduce failed (exit {proc.returncode})")
+    return {"ours_s": wall, "baseline_s": wall, "ratio": 1.0, "max_rel_err": 0.0, "repeats": 1,
+            "peak_mb": peak}
 
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     root, _, _ = output_dirs()
     benches = {"frf_84_1e4": bench_frf, "load_5000_sparse": bench_load_sparse,
-               "monte_carlo_per_plant": bench_monte_carlo, "reproduce_all": bench_reproduce_all}
+               "monte_carlo_per_plant": bench_monte_carlo, "reproduce_all": bench_reproduce_all,
+               "reproduce_memory": bench_reproduce_memory}
     unknown = [a for a in argv if a not in benches]
     if unknown:
         raise SystemExit(f"unknown benchmark(s) {unknown}; there are: {', '.join(benches)}")
     results = {name: benches[name]() for name in (argv or benches)}
     for name, r in results.items():
+        if name == "reproduce_memory":
+            print(f"{name}: peak {r['peak_mb']:.0f} MB (PSS of the process tree), run {r['ours_s']:.1f} s")
+            continue
         print(f"{name}: ours {r['ours_s'] * 1e3:.2f} ms, baseline {r['baseline_s'] * 1e3:.2f} ms, "
               f"ratio {r['ratio']:.1f}x, max rel err {r['max_rel_err']:.2e} (median of {r['repeats']})")
+        if "cold_s" in r:
+            print(f"{name}: from an empty cache {r['cold_s']:.1f} s (ratio {r['cold_ratio']:.1f}x), "
+                  f"warm {r['ours_s']:.1f} s, serial uncached {r['baseline_s']:.1f} s")
     path = root / "bench.json"
     old = json.loads(path.read_text()) if path.exists() else {}
     path.write_text(json.dumps(dict(old, **results), indent=1) + "\n")

@@ -88,3 +88,22 @@ def test_parallel_runs_start_the_longest_notebook_first(tmp_path):
     (tmp_path / "bad.json").write_text("{")
     assert reproduce._previous_seconds(tmp_path / "bad.json") == {}
     assert reproduce._previous_seconds(tmp_path / "missing.json") == {}
+
+
+def test_a_kernel_that_dies_at_start_is_started_again(monkeypatch, tmp_path):
+    import papermill as pm
+
+    calls = []
+
+    def flaky(*a, **k):
+        calls.append(1)
+        if len(calls) < reproduce.KERNEL_START_ATTEMPTS:
+            raise RuntimeError("Kernel died before replying to kernel_info")
+
+    monkeypatch.setattr(pm, "execute_notebook", flaky)
+    err, _, _ = reproduce._execute("nb", tmp_path / "o.ipynb", {}, tmp_path, False)
+    assert err is None and len(calls) == reproduce.KERNEL_START_ATTEMPTS
+    calls.clear()
+    monkeypatch.setattr(pm, "execute_notebook", lambda *a, **k: calls.append(1) or 1 / 0)
+    err, _, _ = reproduce._execute("nb", tmp_path / "o.ipynb", {}, tmp_path, False)
+    assert err.startswith("ZeroDivisionError") and len(calls) == 1       # other errors: no retry
