@@ -22,7 +22,6 @@ import numpy as np
 
 from . import design as dsn
 from . import robustness as rob
-from . import weights as wt
 
 __all__ = ["spec40_met", "controller_order_search", "spec40_search", "sensor_search",
            "scope_text", "clip_order", "evaluation_grid", "design_models"]
@@ -148,7 +147,7 @@ def _spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, sp
         p = copy.deepcopy(params)
         p["order"] = int(wo)
         try:
-            dz = wt.elliptic_design(G, p, **synth_kw)
+            dz = dsn.elliptic_design(G, p, **synth_kw)
         except (ValueError, RuntimeError) as e:
             runs.append(dict(weight_order=int(wo), error=str(e)))
             continue
@@ -221,7 +220,7 @@ def _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
             row = dict(sensor=c["sensor"], kind=c["kind"], order=c["G"].nstates,
                        roll=(float(gain), fr))
             try:
-                dz = wt.elliptic_design(c["G"], p, **synth_kw)
+                dz = dsn.elliptic_design(c["G"], p, **synth_kw)
             except (ValueError, RuntimeError) as e:
                 rows.append(dict(row, error=str(e), stable_full=False))
                 continue

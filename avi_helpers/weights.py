@@ -360,18 +360,3 @@ def elliptic_weights(G, params):
         W2 = parallel(W2, band_edge_weight(params["W2_roll_gain"], 0.0, params["W2_roll_hz"],
                                            None, o, rp, rs))
     return W1, W2, v_from_params(G, params.get("V"))
-
-
-#: Design procedures that were once reachable from this module and now live in
-#: :mod:`avi_helpers.design` (they synthesise controllers, a layer above the weights).
-MOVED_TO_DESIGN = ("elliptic_design", "with_without_v")
-
-
-def __getattr__(name):
-    # ``avi_helpers.weights.elliptic_design`` and ``.with_without_v`` still resolve, to the
-    # functions of avi_helpers.design, imported on first use (no import-time cycle); the
-    # layer contract in pyproject.toml names this one upward import.
-    if name in MOVED_TO_DESIGN:
-        from . import design
-        return getattr(design, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

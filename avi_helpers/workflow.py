@@ -13,7 +13,7 @@
 4. the bounded, verified search for the lowest controller order meeting (40) on the complete
    model (:func:`avi_helpers.search.spec40_search`), which fixes the design kept;
 5. the same weights with ``V = 1``, each design full and reduced to the controller order
-   (:func:`avi_helpers.weights.with_without_v`).
+   (:func:`avi_helpers.design.with_without_v`).
 
 It is a pure function of its inputs: the subject's design source and complete total-force
 model (``subject.design_source``, ``subject.plants["force_flex"]``), the parsed specification
@@ -33,6 +33,7 @@ from . import search as srch
 from . import design as dsn
 from . import weights as wt
 from .paths import DATA_DIR
+from .robustness import is_closed_loop_stable
 
 __all__ = ["SCOPES", "DesignParams", "DesignOutcome", "load_design_spec", "spec_40",
            "scope_key", "paper_design", "design_inputs", "design_key", "sensor_cases"]
@@ -135,7 +136,7 @@ class DesignOutcome:
         else the full controller) and the row of ``controller_order`` (None when that order
         is not below the minimal full order).
     with_without_v : dict or None
-        :func:`~avi_helpers.weights.with_without_v` of the design kept (None when ``V = 1``).
+        :func:`~avi_helpers.design.with_without_v` of the design kept (None when ``V = 1``).
     notes : list of str
         Orders clipped and similar.
     """
@@ -231,8 +232,15 @@ def design_key(subject, params, spec_all):
     return h.hexdigest()
 
 
-def paper_design(subject, params, spec_all):
+def paper_design(subject, params, spec_all, use_cache=True):
     """The design procedure of Sec. 4.1 on ``subject`` (see the module docstring).
+
+    The outcome is kept in the cache of :mod:`avi_helpers.cache` under a key of every input
+    (the two plants' matrices, the parameters, the specification file's content, the
+    package's source and the library versions), so that notebook 05 reuses notebook 04's
+    design when their inputs agree and recomputes it when they do not; what is read back is
+    verified (the kept controller must stabilise the design model again) before it is used.
+    ``use_cache=False`` computes it afresh.
 
     Parameters
     ----------
@@ -254,6 +262,23 @@ def paper_design(subject, params, spec_all):
     if not isinstance(params, DesignParams):
         raise ValueError(f"params must be a DesignParams, got {type(params).__name__}")
     G_src, G_flex = subject.design_source, subject.plants["force_flex"]
+
+    def compute():
+        return _paper_design(G_src, G_flex, params, spec_all)
+
+    if not use_cache:
+        return compute()
+    from .cache import cached
+    return cached("paper_design", design_inputs(G_src, G_flex, spec_all, params), compute,
+                  check=_verified_outcome)
+
+
+def _verified_outcome(out):
+    """A design outcome read back is used only if its controller stabilises its design model."""
+    return isinstance(out, DesignOutcome) and is_closed_loop_stable(out.G, out.design.result.F)
+
+
+def _paper_design(G_src, G_flex, params, spec_all):
     notes = []
     G, G_bt, bst, info_bt = srch.design_models(G_src, params.design_model_order, notes)
     ev = spec_all["evaluation"]

@@ -60,10 +60,9 @@ def test_cancellation_report_on_an_exact_cancellation():
 
 
 def test_controller_order_search_is_consistent():
-    from avi_helpers import weights as wt
     G = _plant()
     f = srch.evaluation_grid(1.0, 2000.0, 1500, (G,))
-    dz = wt.elliptic_design(G, PARAMS, rtol=1e-2)
+    dz = dsn.elliptic_design(G, PARAMS, rtol=1e-2)
     res = srch.controller_order_search(dz.result.F, dz.P, G, G, f, SPEC, [6, 10, 14, 99])
     n_full = dsn.minimal_controller(dz.result.F)[0].nstates
     assert res["orders"][-1] == n_full and 99 not in res["orders"]

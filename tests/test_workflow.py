@@ -12,8 +12,8 @@ import copy
 import numpy as np
 import pytest
 
+from avi_helpers import design as dsn
 from avi_helpers import robustness as rob
-from avi_helpers import weights as wt
 from avi_helpers import workflow as wf
 from avi_helpers.lti import lft, negate
 from avi_helpers.realization import is_stable
@@ -46,7 +46,7 @@ def test_design_kept_is_the_elliptic_design_on_its_own(outcome):
     """The design kept equals an independent synthesis with the same weights and options."""
     p = copy.deepcopy(outcome.weight_params)
     p["order"] = outcome.run["weight_order"]
-    alone = wt.elliptic_design(outcome.G, p, **outcome.synth_kw)
+    alone = dsn.elliptic_design(outcome.G, p, **outcome.synth_kw)
     assert alone.result.gamma_opt == pytest.approx(outcome.design.result.gamma_opt, rel=1e-12)
     assert alone.result.F.nstates == outcome.design.result.F.nstates
     h_alone = rob.sensitivities(outcome.G, alone.result.F, 2 * np.pi * outcome.f_hz)[0]
@@ -133,3 +133,23 @@ def test_bad_inputs(chain, spec_all):
 def test_scope_key():
     assert wf.scope_key() == "default" and wf.scope_key(quick=True, full_search=True) == "quick"
     assert wf.scope_key(full_search=True) == "full"
+
+
+def test_the_design_is_shared_through_the_cache_and_a_changed_input_recomputes_it(chain, spec_all, outcome,
+                                                                                  tmp_path, monkeypatch):
+    """Notebook 05 reuses notebook 04's design when the inputs agree: the second call is a
+    verified cache hit with the same controller; a changed parameter is a new entry."""
+    from avi_helpers import cache
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    params = wf.DesignParams(scope="quick", controller_order=10)
+    cache.clear_events()
+    first = wf.paper_design(chain, params, spec_all)
+    second = wf.paper_design(chain, params, spec_all)
+    other = wf.paper_design(chain, wf.DesignParams(scope="quick", controller_order=8), spec_all)
+    status = [(e.name, e.status) for e in cache.events() if e.name == "paper_design"]
+    assert status[0][1] != "hit" and status[1] == ("paper_design", "hit") and status[2][1] != "hit"
+    for a in (first, second):       # the cached outcome is the computed one, to the last bit
+        assert all(np.array_equal(x, y) for x, y in zip(_mats(a.F_best), _mats(outcome.F_best)))
+    assert other.params.controller_order == 8
+    assert len(list(tmp_path.glob("paper_design-*.pkl"))) == 2
