@@ -42,12 +42,15 @@ browser:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
 	  else echo "the JupyterLab browser test needs Chromium at $(CHROMIUM): install Debian's chromium package, or set CHROMIUM=/path/to/chromium"; exit 1; fi; }
 
-# Every notebook is executed once per run in the paper's configuration (the shared default run
-# of tests/conftest.py, which the baseline, determinism and notebook-execution tests read), on
-# two pytest workers. TEST_ARGS adds pytest options (e.g. TEST_ARGS="-n 0" for one process).
+# The unit tests; every notebook executed once in the paper's configuration (the shared default
+# run of conftest.py, which the baseline, determinism and notebook-execution tests read) and
+# checked by nbval as a reader opens it (its kernels read the default run's cache instead of
+# recomputing the expensive products), on two pytest workers, each notebook's cells on one;
+# then JupyterLab in a real browser. TEST_ARGS adds pytest options (e.g. TEST_ARGS="-n 0").
 TEST_ARGS ?=
-test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not browser" -n 2 $(TEST_ARGS) tests
+test: $(STAMP) browser
+	$(BIN)/python -m pytest -q -m "not browser" -n 2 --dist loadfile $(TEST_ARGS) tests --nbval-lax --nbval-current-env notebooks
+	$(BIN)/python -m pytest -q -rA -m browser tests/test_lab_browser.py
 
 # JupyterLab driven in a real headless Chromium: every notebook through the UI, three at a
 # time (notebooks 04-05 with quick = True), about 80 s on a loaded 2-core machine.

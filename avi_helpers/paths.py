@@ -3,12 +3,15 @@
 import os
 from pathlib import Path
 
-__all__ = ["REPO_ROOT", "DATA_DIR", "NOTEBOOKS_DIR", "RESULTS_DIR", "output_dirs", "paper_number"]
+__all__ = ["REPO_ROOT", "DATA_DIR", "NOTEBOOKS_DIR", "RESULTS_DIR", "INTERACTIVE_ENV", "output_dirs",
+           "paper_number"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DATA_DIR = REPO_ROOT / "data"
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 RESULTS_DIR = REPO_ROOT / "results"
+#: Environment variable naming the output folder of interactive runs (``make lab``).
+INTERACTIVE_ENV = "AVI_REPRO_INTERACTIVE_OUTPUT"
 
 
 def output_dirs(output_dir=None):
@@ -24,7 +27,7 @@ def output_dirs(output_dir=None):
         so that an interactive run does not overwrite the outputs of ``make reproduce``;
         any other ``output_dir`` is used as given.
     """
-    interactive = os.environ.get("AVI_REPRO_INTERACTIVE_OUTPUT")
+    interactive = os.environ.get(INTERACTIVE_ENV)
     if interactive and (output_dir is None or Path(output_dir) in (Path("results"), RESULTS_DIR)):
         output_dir = interactive
     root = Path(output_dir) if output_dir is not None else RESULTS_DIR
