@@ -1,4 +1,5 @@
-"""Notebooks 04 and 05 run to the end on a small model file and for non-paper parameters.
+"""Notebooks 04 and 05 run to the end on a small model file whose total force has a double
+zero at s = 0 (non-paper engine parameters: tests/test_notebook_generality.py).
 
 `quick=True` keeps every code path of the notebooks (searches, Monte Carlo, simulation) and
 shrinks their scopes; orders larger than a model allows must be clipped with a printed note.
@@ -60,33 +61,4 @@ def test_05_on_a_small_model_file(tmp_path, chain_file):
     assert "skipped: this study needs the engine model" in text
     v = vals["values"]
     assert v["delta_stable_bst"]["reproduced"] is False          # zeros of G at s = 0: Delta not stable
-    assert abs(v["tf_attenuation_db"]["reproduced"] - v["tf_attenuation_pred_db"]["reproduced"]) < 0.5
-
-
-@pytest.mark.parametrize("params", [
-    dict(design_model_order=6, controller_order=10, v_zeta_factor=3.0, gamma_factor=1.1),
-    dict(design_model_order=10, controller_order=14, v_zeta_factor=1.5, gamma_rtol=1e-2, n_freq=2000),
-], ids=["bst6-ctrl10", "bst10-ctrl14"])
-def test_04_engine_non_paper_parameters(tmp_path, params):
-    text, vals = _run(tmp_path, "04_controller_design", **params)
-    v = vals["values"]
-    assert v["design_model_order"]["reproduced"] == params["design_model_order"]
-    assert v["controller_order_reduced"]["reproduced"] == params["controller_order"]
-    assert str(params["controller_order"]) in v["spec40_search_scope"]["reproduced"]   # always searched
-    assert v["design_model_min_phase"]["reproduced"] is True     # BST of a minimum-phase model
-    assert "eq42_an_sign" in vals["verdicts"]
-
-
-@pytest.mark.parametrize("params", [
-    dict(design_model_order=10, controller_order=14, mc_n=12, mc_spread=0.1, v_zeta_factor=1.5),
-    dict(design_model_order=6, controller_order=10, mc_n=8, n_freq=2000, sweep_duration=1.0, seed=7),
-], ids=["bst10-ctrl14", "bst6-ctrl10"])
-def test_05_engine_non_paper_parameters(tmp_path, params):
-    text, vals = _run(tmp_path, "05_robustness", **params)
-    v = vals["values"]
-    assert v["mc_n"]["reproduced"] == params["mc_n"]
-    for k in ("mc_stable_frac_with_v_full", "mc_stable_frac_without_v_full"):
-        assert 0.0 <= v[k]["reproduced"] <= 1.0
-    assert v["accel_search_scope"]["reproduced"].startswith("quick")
-    assert isinstance(v["accel_rigid_stabilises"]["reproduced"], bool)
     assert abs(v["tf_attenuation_db"]["reproduced"] - v["tf_attenuation_pred_db"]["reproduced"]) < 0.5

@@ -127,6 +127,8 @@ def test_04_engine_non_paper_parameters(tmp_path, params):
     assert v["design_model_order"] == params["design_model_order"]
     assert v["controller_order_reduced"] == params["controller_order"]
     assert v["design_model_min_phase"] is True          # BST of a minimum-phase model
+    assert str(params["controller_order"]) in v["spec40_search_scope"]   # always among the orders searched
+    assert "eq42_an_sign" in data["verdicts"]           # the engine model: the paper's claims are judged
     _check_04(v, params)
 
 
@@ -163,6 +165,7 @@ def _check_05(v, params, engine=True):
 def test_05_engine_non_paper_parameters(tmp_path, params):
     data, v, _ = _run(tmp_path, "05", dict(CHEAP_05, **params))
     assert isinstance(v["accel_rigid_stabilises"], bool)
+    assert v["accel_search_scope"].startswith("quick")
     _check_05(v, params)
 
 
