@@ -245,6 +245,27 @@ def _execute_here(nb, out, params, cwd, progress, started, t0):
     return err, time.perf_counter() - t0, started
 
 
+def parameter_value(value, name="parameter"):
+    """``value`` as papermill can write it into a notebook: tuples and numpy arrays become
+    lists and numpy scalars Python numbers (the same numbers, in order); a value papermill
+    would turn into its text (a set, an object) is refused with its name, instead of reaching
+    the notebook as a string."""
+    import numpy as np
+
+    if isinstance(value, (tuple, list)):
+        return [parameter_value(v, name) for v in value]
+    if isinstance(value, np.ndarray):
+        return [parameter_value(v, name) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): parameter_value(v, name) for k, v in value.items()}
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise ValueError(f"parameter {name!r}: a {type(value).__name__} cannot be passed to a notebook "
+                     "(use numbers, strings, booleans, None, lists or dicts of them)")
+
+
 def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DIR, html=True,
         progress=True, log=print, jobs=1, use_cache=True):
     """Execute notebooks; return ``{stem: None or error text}``.
@@ -268,7 +289,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         ``<output folder>/cache`` (:mod:`avi_helpers.cache`); False computes everything
         afresh and neither reads nor writes the cache.
     """
-    params = dict(params or {})
+    params = {k: parameter_value(v, k) for k, v in dict(params or {}).items()}
     if "output_dir" in params:
         raise ValueError("set the output folder with output_dir=..., not as a parameter")
     if not isinstance(jobs, int) or jobs < 1:

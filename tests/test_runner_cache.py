@@ -107,3 +107,16 @@ def test_a_kernel_that_dies_at_start_is_started_again(monkeypatch, tmp_path):
     monkeypatch.setattr(pm, "execute_notebook", lambda *a, **k: calls.append(1) or 1 / 0)
     err, _, _ = reproduce._execute("nb", tmp_path / "o.ipynb", {}, tmp_path, False)
     assert err.startswith("ZeroDivisionError") and len(calls) == 1       # other errors: no retry
+
+
+def test_parameters_reach_the_notebook_as_values_not_their_text():
+    """papermill writes a tuple as its text: the runner hands it over as a list."""
+    import numpy as np
+    import pytest
+    from avi_helpers.reproduce import parameter_value
+    assert parameter_value((30.0, 600.0), "band") == [30.0, 600.0]
+    assert parameter_value(np.array([1, 2]), "x") == [1, 2]
+    assert parameter_value({"a": (np.float64(1.5),)}, "d") == {"a": [1.5]}
+    assert type(parameter_value(np.int64(3), "n")) is int
+    with pytest.raises(ValueError, match="'s'.*set"):
+        parameter_value({1, 2}, "s")
