@@ -6,6 +6,10 @@ imports only from the layers below it (the contract in ``pyproject.toml``, check
 ``tests/test_architecture.py``). From the top:
 
 ``reproduce``      the headless runner;  ``baseline``  the check of a run against data/baseline
+``widgets``        notebook 04's weight sliders;  ``design_figures``, ``robustness_figures``
+                   the figures of notebooks 04-05, one function each
+``workflow``       the design procedure shared by notebooks 04 and 05 (``paper_design``, cached)
+``design_report``  the tables and sentences of notebooks 04-05
 ``export``         a controller taken away: the sampled loop verified, .npz / .mat files, loader
 ``sampled``        Tustin with prewarping, the ZOH plant, discrete loops, second-order sections
 ``search``         bounded design searches whose scope is part of the result
@@ -31,6 +35,7 @@ imports only from the layers below it (the contract in ``pyproject.toml``, check
 ``modal``          n-DOF mechanical systems: modes, modal mass/damping, H_xu, H_1, H_2, h_r
 ``lti``            state space from matrices, series / parallel / LFT, the one frequency
                    response, poles, stability, zeros
+``cache``          content-addressed products shared between notebooks, verified on read
 ``values``         the per-notebook values JSON and the comparison table
 ``plotting``       one figure style, Bode-magnitude axes in Hz and dB, legends, figure saving
 ``progress``       progress bars shown in JupyterLab, silent in headless runs
