@@ -22,6 +22,7 @@ import numpy as np
 
 from . import design as dsn
 from . import robustness as rob
+from .progress import progress
 
 __all__ = ["spec40_met", "controller_order_search", "spec40_search", "sensor_search",
            "scope_text", "clip_order", "evaluation_grid", "design_models"]
@@ -143,7 +144,7 @@ def _cached(name, inputs, run, check):
 
 def _spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, spec, synth_kw):
     runs = []
-    for wo in weight_orders:
+    for wo in progress(weight_orders, desc="spec (40) search", unit="filter order"):
         p = copy.deepcopy(params)
         p["order"] = int(wo)
         try:
@@ -209,7 +210,7 @@ def _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
     rows = []
     w = 2 * np.pi * np.asarray(f_hz, dtype=float)
     full_resp = {}
-    for c in cases:
+    for c in progress(cases, desc="sensor search", unit="loop"):
         gd = dsn.freqresp(c["G"], w)
         key = id(c["G_full"])
         if key not in full_resp:

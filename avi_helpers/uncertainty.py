@@ -41,6 +41,7 @@ from .engine import build_engine_model, load_parameters, plain
 from .engine.assembly import assemble, linearise, solve_equilibrium
 from .engine.bushings import make_bushing
 from .modal import MechanicalSystem
+from .progress import progress
 from .realization import first_order_ss, frequency_response
 
 __all__ = ["ParameterSpec", "bushing_parameters", "sample_factors", "ParametricFamily",
@@ -464,7 +465,7 @@ def _monte_carlo(family, controllers, names, factors, band_hz, n_band, wide_hz, 
     maxre, mind, sb, sp = (np.full((N, nc), np.nan) for _ in range(4))
     ol = np.full(N, np.nan)
     t0 = time.perf_counter()
-    for i in range(N):
+    for i in progress(range(N), desc="Monte Carlo", unit="plant"):
         sysi = family.rebuild_exact(factors[i]) if exact else family.rebuild(factors[i])
         res, ol[i] = _evaluate(sysi, ctrls, w_band, w_wide)
         for j, (st, mr, md, b, p) in enumerate(res):
