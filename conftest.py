@@ -26,8 +26,7 @@ import pytest
 from avi_helpers import reproduce
 from avi_helpers.cache import ENV_DIR, ENV_OFF
 from avi_helpers.paths import INTERACTIVE_ENV
-
-PROGRESS_ENV = "AVI_REPRO_PROGRESS"
+from avi_helpers.progress import PROGRESS_ENV
 
 
 def pytest_collection_modifyitems(config, items):
@@ -92,17 +91,7 @@ def pytest_runtest_setup(item):
         yield
         return
     out, _ = default_run_dir(item.config)
-    keys = (ENV_DIR, ENV_OFF, INTERACTIVE_ENV, PROGRESS_ENV)
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ[ENV_DIR] = str(out / "cache")
-    os.environ.pop(ENV_OFF, None)
-    os.environ[INTERACTIVE_ENV] = str(_shared_dir(item.config) / "nbval_output")
-    os.environ[PROGRESS_ENV] = "0"
-    try:
+    env = {ENV_DIR: str(out / "cache"), ENV_OFF: None, PROGRESS_ENV: "0",
+           INTERACTIVE_ENV: str(_shared_dir(item.config) / "nbval_output")}
+    with reproduce.kernel_environment(env):
         yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v

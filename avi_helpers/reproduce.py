@@ -41,8 +41,9 @@ from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
 from .values import (code_provenance, file_sha256, load_values, now_iso, write_comparison,
                      write_ledger)
 
-__all__ = ["find_notebooks", "parse_value", "check_parameters", "notebook_defaults",
-           "notebook_title", "PRESENTATION_PARAMETERS", "MATHJAX_URL", "run", "main"]
+__all__ = ["kernel_environment", "parameter_value", "find_notebooks", "parse_value",
+           "check_parameters", "notebook_defaults", "notebook_title", "PRESENTATION_PARAMETERS",
+           "MATHJAX_URL", "run", "main"]
 
 #: Parameters that change where or how results are shown, never a number: a run that
 #: overrides only these is still the paper's configuration.
@@ -188,8 +189,9 @@ def _export_html(nb_path, html_path):
 
 
 @contextlib.contextmanager
-def _environment(env):
-    """Set (value) or unset (None) environment variables for the kernels started inside."""
+def kernel_environment(env):
+    """Set (value) or unset (None) environment variables for the kernels started inside the
+    block, and restore them after."""
     saved = {k: os.environ.get(k) for k in env}
     try:
         for k, v in env.items():
@@ -215,7 +217,7 @@ def _execute(nb, out, params, cwd, progress, env=None):
     """Run one notebook with papermill (its kernel sees ``env`` in its environment); return
     ``(error text or None, seconds, started)``."""
     started, t0 = now_iso(), time.perf_counter()
-    with _environment(env or {}):
+    with kernel_environment(env or {}):
         return _execute_here(nb, out, params, cwd, progress, started, t0)
 
 
