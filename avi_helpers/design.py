@@ -102,7 +102,13 @@ def mixed_sensitivity_design(G, params, reduced_order=None, strict=True, **synth
         If ``strict`` and the reduced controller does not stabilise the design model (with
         ``strict=False`` the design is returned and ``reduced.closed_loop_stable`` is False).
     """
-    W1, W2, V = weights_from_params(G, params)
+    return _design(G, params, weights_from_params(G, params), reduced_order, strict, synth_kw)
+
+
+def _design(G, params, weights, reduced_order, strict, synth_kw):
+    """The generalized plant of ``weights``, the verified synthesis and, if asked, the reduced
+    controller verified on the same plant."""
+    W1, W2, V = weights
     P = generalized_plant(G, W1, W2, V)
     res = synthesize(P, **synth_kw)
     red = None
@@ -123,17 +129,8 @@ def elliptic_design(G, params, reduced_order=None, strict=True, **synth_kw):
     -------
     Design
     """
-    W1, W2, V = elliptic_weights(G, params)
-    P = generalized_plant(G, W1, W2, V)
-    res = synthesize(P, **synth_kw)
-    red = None
-    if reduced_order is not None and reduced_order < res.order:
-        red = reduce_controller(res.F, reduced_order, P)
-        if strict and not red.closed_loop_stable:
-            raise RuntimeError(f"the controller reduced to order {reduced_order} does not "
-                               "stabilise the design model")
-    return Design(params=copy.deepcopy(params), W1=W1, W2=W2, V=V, P=P, result=res,
-                      reduced=red)
+    return _design(G, copy.deepcopy(params), elliptic_weights(G, params), reduced_order, strict,
+                   synth_kw)
 
 
 def with_without_v(G, params, reduced_order, synth_kw, design_with_v=None):
