@@ -231,3 +231,25 @@ def test_damping_shares_sum_to_the_damping_of_the_light_modes(flex):
     for d in damping_shares(flex, 6):
         p = lam[np.argmin(np.abs(np.abs(lam) / (2 * np.pi) - d["f_hz"]))]
         assert d["zeta"] == pytest.approx(-p.real / abs(p), rel=0.15)
+
+
+def test_engine_sweeps_are_cached_by_their_inputs(tmp_path, monkeypatch):
+    """A second identical sweep is read back (the same numbers); a changed damping recomputes."""
+    import numpy as np
+    from avi_helpers import cache
+    from avi_helpers.engine import load_parameters
+    from avi_helpers.engine.analysis import flex_rigid_sweep
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    params, f = load_parameters(), np.geomspace(20.0, 1000.0, 60)
+    cache.clear_events()
+    a = flex_rigid_sweep(params, [0.0], [300.0], f)
+    b = flex_rigid_sweep(params, [0.0], [300.0], f)
+    c = flex_rigid_sweep(params, [0.0], [150.0], f)
+    status = [e.status for e in cache.events() if e.name == "flex_rigid_sweep"]
+    assert status[0] != "hit" and status[1] == "hit" and status[2] != "hit"
+    assert all(np.array_equal(a[o], b[o]) for o in ("force", "accel"))
+    cache.clear_events()
+    monkeypatch.setenv(cache.ENV_OFF, "1")
+    fresh = flex_rigid_sweep(params, [0.0], [150.0], f)
+    assert all(np.array_equal(c[o], fresh[o]) for o in ("force", "accel"))

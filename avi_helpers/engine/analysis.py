@@ -8,6 +8,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
+from ..cache import cached
 from ..progress import progress
 from ..reduction import balanced_truncation, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
@@ -215,6 +216,15 @@ def flex_rigid_sweep(params, ys, dampings, f_hz, band=(20.0, 1000.0)):
         ``"force"``, ``"accel"``: arrays of shape ``(len(ys), len(dampings))`` of
         ``max |H_flex - H_rigid| / |H_flex|`` over ``band``.
     """
+    shape = (len(ys), len(dampings))
+    inputs = {"params": params, "ys": list(ys), "dampings": list(dampings),
+              "f_hz": np.asarray(f_hz, dtype=float), "band": list(band)}
+    return cached("flex_rigid_sweep", inputs,
+                  lambda: _flex_rigid_sweep(params, ys, dampings, f_hz, band),
+                  check=lambda r: all(np.shape(r[o]) == shape for o in ("force", "accel")))
+
+
+def _flex_rigid_sweep(params, ys, dampings, f_hz, band):
     out = {"force": np.zeros((len(ys), len(dampings))), "accel": np.zeros((len(ys), len(dampings)))}
     cases = [(i, y, j, c) for i, y in enumerate(ys) for j, c in enumerate(dampings)]
     for i, y, j, c in progress(cases, desc="actuator position x damping", unit="model"):
@@ -287,6 +297,14 @@ def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):
         Per setting: ``keep`` (zero-based), ``characters``, ``f_hz`` of the kept modes,
         ``error`` (eq. (31)) and ``bound`` (eq. (38)) of the modal truncation.
     """
+    inputs = {"params": params, "settings": list(settings), "f_hz": np.asarray(f_hz, dtype=float),
+              "n_states": int(n_states), "criterion": criterion}
+    return cached("dominant_sweep", inputs,
+                  lambda: _dominant_sweep(params, settings, f_hz, n_states, criterion),
+                  check=lambda r: isinstance(r, list) and len(r) == len(settings))
+
+
+def _dominant_sweep(params, settings, f_hz, n_states, criterion):
     from ..reduction import modal_truncation
     from ..realization import ModalForm
     from .classify import classify_modes
