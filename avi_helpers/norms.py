@@ -106,18 +106,7 @@ def hinf_norm(sys, tol=1e-10, return_freq=False, return_certificate=False):
         Return a :class:`NormCertificate` instead (value, frequency and the evidence).
     """
     require_stable(sys)
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be positive, got {tol!r}")
-    tol = max(float(tol), 1e-14)
-    D = np.asarray(sys.D, dtype=float)
-    d_norm = float(np.linalg.norm(D, 2)) if D.size else 0.0
-    if sys.nstates == 0:
-        cert = NormCertificate(d_norm, 0.0, d_norm, True, 0.0)
-    else:
-        cert = FrequencyEvaluator(sys).certified_peak(tol)
-        if d_norm >= cert.value:
-            cert = NormCertificate(d_norm, np.inf, max(d_norm, cert.working_value),
-                                   cert.certified, 0.0, cert.refined, cert.converged)
+    cert = _certified_norm(sys, tol)
     if return_certificate:
         return cert
     return (cert.value, cert.freq) if return_freq else cert.value
@@ -138,22 +127,30 @@ def linf_norm(sys, tol=1e-10, return_certificate=False):
         raise ValueError("system has NaN or inf in its A matrix")
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be positive, got {tol!r}")
-    tol = max(float(tol), 1e-14)
     lam = np.linalg.eigvals(A) if A.size else np.zeros(0)
     on_axis = lam[np.abs(lam.real) <= 1e-12 * np.maximum(np.abs(lam), 1e-300)]
     if on_axis.size:
         raise ValueError(f"system has a pole on the imaginary axis ({on_axis[0]:.6g}): "
                          "its L-infinity norm is infinite")
+    cert = _certified_norm(sys, tol)
+    return cert if return_certificate else cert.value
+
+
+def _certified_norm(sys, tol):
+    """The certified peak of ``sigma_max(G(i w))`` over all frequencies, infinity included
+    (``sigma_max(D)``), to relative accuracy ``tol`` (at least 1e-14)."""
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be positive, got {tol!r}")
+    tol = max(float(tol), 1e-14)
     D = np.asarray(sys.D, dtype=float)
     d_norm = float(np.linalg.norm(D, 2)) if D.size else 0.0
     if sys.nstates == 0:
-        cert = NormCertificate(d_norm, 0.0, d_norm, True, 0.0)
-    else:
-        cert = FrequencyEvaluator(sys).certified_peak(tol)
-        if d_norm >= cert.value:
-            cert = NormCertificate(d_norm, np.inf, max(d_norm, cert.working_value),
-                                   cert.certified, 0.0, cert.refined, cert.converged)
-    return cert if return_certificate else cert.value
+        return NormCertificate(d_norm, 0.0, d_norm, True, 0.0)
+    cert = FrequencyEvaluator(sys).certified_peak(tol)
+    if d_norm >= cert.value:
+        cert = NormCertificate(d_norm, np.inf, max(d_norm, cert.working_value),
+                               cert.certified, 0.0, cert.refined, cert.converged)
+    return cert
 
 
 class FrequencyEvaluator:
