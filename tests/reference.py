@@ -10,6 +10,23 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 
+def exact_solve(rows):
+    """Solve the augmented system ``rows = [A | b]`` (lists of Fractions, modified in place)
+    exactly by Gaussian elimination with pivoting on the largest entry."""
+    m = len(rows)
+    for i in range(m):
+        p = max(range(i, m), key=lambda r: abs(rows[r][i]))
+        rows[i], rows[p] = rows[p], rows[i]
+        for r in range(i + 1, m):
+            f = rows[r][i] / rows[i][i]
+            if f:
+                rows[r] = [a - f * c for a, c in zip(rows[r], rows[i])]
+    x = [Fraction(0)] * m
+    for i in reversed(range(m)):
+        x[i] = (rows[i][m] - sum(rows[i][j] * x[j] for j in range(i + 1, m))) / rows[i][i]
+    return x
+
+
 def exact_frf(system, w, output):
     """``H(i w)`` of a MechanicalSystem from its float data in exact rational arithmetic."""
     n = system.n
@@ -20,17 +37,7 @@ def exact_frf(system, w, output):
     Cw = W * C
     A = [list(Kd[i]) + [-x for x in Cw[i]] + [Fraction(float(system.q[i]))] for i in range(n)]
     A += [list(Cw[i]) + list(Kd[i]) + [Fraction(0)] for i in range(n)]
-    m = 2 * n
-    for i in range(m):
-        p = max(range(i, m), key=lambda r: abs(A[r][i]))
-        A[i], A[p] = A[p], A[i]
-        for r in range(i + 1, m):
-            f = A[r][i] / A[i][i]
-            if f:
-                A[r] = [a - f * c for a, c in zip(A[r], A[i])]
-    x = [Fraction(0)] * m
-    for i in reversed(range(m)):
-        x[i] = (A[i][m] - sum(A[i][j] * x[j] for j in range(i + 1, m))) / A[i][i]
+    x = exact_solve(A)
     xr, xi = x[:n], x[n:]
     V = [Fraction(float(a)) for a in system.v]
     Q = [Fraction(float(a)) for a in system.q]

@@ -15,7 +15,7 @@ from avi_helpers.modal import MechanicalSystem
 from avi_helpers.model_io import ModelFileError, load_model, model_plants, save_model
 from avi_helpers.realization import first_order_ss, frequency_response, modal_coordinates_ss
 
-from reference import direct_frf, exact_frf, grid_peak, hamiltonian_has_crossing
+from reference import direct_frf, exact_frf, exact_solve, grid_peak, hamiltonian_has_crossing
 
 
 def chain(ms, ks, cs, q, v, k, c):
@@ -175,17 +175,7 @@ def test_hinf_norm_exact_on_an_ill_conditioned_state_space_model():
              + [Fraction(float(B[i, 0]))] for i in range(n)]
         F += [[W if i == j else Fraction(0) for j in range(n)]
               + [Fraction(float(-A[i, j])) for j in range(n)] + [Fraction(0)] for i in range(n)]
-        m = 2 * n
-        for i in range(m):
-            p = max(range(i, m), key=lambda r: abs(F[r][i]))
-            F[i], F[p] = F[p], F[i]
-            for r in range(i + 1, m):
-                f = F[r][i] / F[i][i]
-                if f:
-                    F[r] = [a - f * b for a, b in zip(F[r], F[i])]
-        x = [Fraction(0)] * m
-        for i in reversed(range(m)):
-            x[i] = (F[i][m] - sum(F[i][j] * x[j] for j in range(i + 1, m))) / F[i][i]
+        x = exact_solve(F)
         cr = [Fraction(float(c)) for c in C[0]]
         return abs(complex(float(sum(a * b for a, b in zip(cr, x[:n]))),
                            float(sum(a * b for a, b in zip(cr, x[n:])))))
