@@ -438,6 +438,16 @@ def synthesize(P, rtol=1e-3, norm_tol=1e-6, gamma_factor=1.05, gamma_start=1.0,
         if g > 1e8:
             raise RuntimeError("no gamma up to 1e8 gave a verified stabilising controller; "
                                f"last verdict: {rec['reason']}")
+    def trial(g):
+        # one verified gamma: accepted, it is the new upper end; refused, the new lower end
+        nonlocal best, hi, lo
+        res, rec = _try_gamma(P, g, w0, norm_tol, stab_margin)
+        history.append(rec)
+        if res is not None:
+            best, hi = res, g
+        else:
+            lo = g
+
     if lo is None:
         g = hi
         while lo is None:
@@ -445,21 +455,10 @@ def synthesize(P, rtol=1e-3, norm_tol=1e-6, gamma_factor=1.05, gamma_start=1.0,
             if g < 1e-8:
                 lo = 0.0
                 break
-            res, rec = _try_gamma(P, g, w0, norm_tol, stab_margin)
-            history.append(rec)
-            if res is not None:
-                best, hi = res, g
-            else:
-                lo = g
+            trial(g)
     it = 0
     while hi - lo > rtol * hi and it < max_iter:
-        g = np.sqrt(lo * hi) if lo > 0 else 0.5 * hi
-        res, rec = _try_gamma(P, g, w0, norm_tol, stab_margin)
-        history.append(rec)
-        if res is not None:
-            best, hi = res, g
-        else:
-            lo = g
+        trial(np.sqrt(lo * hi) if lo > 0 else 0.5 * hi)
         it += 1
     gamma_opt = hi
     gamma = gamma_opt
