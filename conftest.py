@@ -13,6 +13,11 @@ expensive products (the subject, the design procedure, the searches, the Monte C
 read back, verified, instead of computed a second time; they write their figures and values
 to a folder of their own (``AVI_REPRO_INTERACTIVE_OUTPUT``), never into ``results/``.
 
+Determinism: after nbval's last cell of a notebook, one more item of that notebook (``values
+agree with the default run``) compares the values and verdicts its kernel saved with the
+default run's, to the last digit. The two are separate processes; nbval's kernel reads the
+expensive cached products back from the default run, and computes everything else again.
+
 Order: the tests that read the default run first (the run starts at once, the other worker
 goes on with the rest meanwhile), nbval's notebook cells last.
 """
@@ -24,19 +29,43 @@ import os
 import pytest
 
 from avi_helpers import reproduce
+from avi_helpers.baseline import run_differences
 from avi_helpers.cache import ENV_DIR, ENV_OFF
 from avi_helpers.paths import INTERACTIVE_ENV
 from avi_helpers.progress import PROGRESS_ENV
+from avi_helpers.values import load_values
+
+
+class ValuesAgreeItem(pytest.Item):
+    """The values and verdicts that nbval's run of a notebook saved equal the default run's."""
+
+    def runtest(self):
+        stem = self.path.stem
+        out, _ = default_run_dir(self.config)
+        mine = _shared_dir(self.config) / "nbval_output" / "values" / f"{stem}.json"
+        assert mine.exists(), f"nbval's run of {stem} saved no values (did a cell fail?)"
+        differ = run_differences(mine, out / "values" / f"{stem}.json")
+        assert not differ, f"{stem}: two runs with the same parameters differ in {differ}"
+        assert len(load_values(mine)["values"]) >= 5
+
+    def reportinfo(self):
+        return self.path, None, f"{self.path.name}: {self.name}"
 
 
 def pytest_collection_modifyitems(config, items):
     """Default-run tests first, nbval's notebook cells last (a stable sort: the same order on
-    every worker)."""
+    every worker), each notebook's cells followed by its determinism item."""
     def rank(item):
         if item.path.suffix == ".ipynb":
             return 2
         return 0 if "default_run" in getattr(item, "fixturenames", ()) else 1
     items.sort(key=rank)
+    last = {}
+    for i, item in enumerate(items):
+        if item.path.suffix == ".ipynb":
+            last[item.parent] = i
+    for parent, i in sorted(last.items(), key=lambda kv: -kv[1]):
+        items.insert(i + 1, ValuesAgreeItem.from_parent(parent, name="values agree with the default run"))
 
 
 @contextlib.contextmanager

@@ -28,7 +28,7 @@ from .paths import DATA_DIR
 from .values import code_provenance, load_values, now_iso
 
 __all__ = ["BASELINE_DIR", "Tolerance", "load_tolerances", "compare_values", "compare_to_baseline",
-           "format_changes", "bless", "main"]
+           "run_differences", "format_changes", "bless", "main"]
 
 BASELINE_DIR = DATA_DIR / "baseline"
 
@@ -124,6 +124,16 @@ def compare_values(notebook, old, new, tolerances=None):
                         "rel": _rel(old.get(key), new.get(key)), "tolerance": repr(tol),
                         "what": what})
     return changes
+
+
+def run_differences(path_a, path_b):
+    """What differs between two values files of one notebook, to the last digit: the keys
+    whose whole entry (value, paper number, unit, note, ...) or verdict differs, as
+    ``"values:KEY"`` and ``"verdicts:KEY"`` (provenance and times are not compared). Two runs
+    with the same parameters must give none."""
+    a, b = load_values(path_a), load_values(path_b)
+    return [f"{part}:{k}" for part in ("values", "verdicts")
+            for k in sorted(a[part].keys() | b[part].keys()) if a[part].get(k) != b[part].get(k)]
 
 
 def compare_to_baseline(values_dir, baseline_dir=None, notebooks=None):

@@ -17,6 +17,8 @@ Legibility at the displayed size:
   puts it in the corner of the axes that covers the fewest plotted points.
 """
 
+import io
+import struct
 from pathlib import Path
 
 import matplotlib as mpl
@@ -249,10 +251,34 @@ def mark_band(ax, f_lo, f_hi, **kw):
         ax.axvline(f, **kw)
 
 
+def _inline_backend():
+    """Whether figures are shown by IPython's inline backend (a notebook kernel)."""
+    return "inline" in mpl.get_backend()
+
+
 def save_figure(fig, figures_dir, name):
-    """Save ``fig`` as ``figures_dir/name.png`` (``name`` like ``"fig05_modal_vs_balanced"``)."""
+    """Save ``fig`` as ``figures_dir/name.png`` (``name`` like ``"fig05_modal_vs_balanced"``).
+
+    In a notebook kernel (the inline backend) the figure is drawn once: the saved PNG is what
+    the notebook shows, at the size the inline backend would have shown the figure
+    (``fig.dpi``), and the figure is closed so that it is not drawn a second time at the end of
+    the cell. Elsewhere the figure is saved and left open.
+    """
     if not name.startswith("fig") or Path(name).suffix:
         raise ValueError(f"figure names look like 'figNN_what' without extension, got {name!r}")
     path = Path(figures_dir) / f"{name}.png"
-    fig.savefig(path)
+    if not _inline_backend():
+        fig.savefig(path)
+        return path
+    from IPython.display import Image, display
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    png = buf.getvalue()
+    path.write_bytes(png)
+    width_px = struct.unpack(">I", png[16:20])[0]           # the PNG header's width
+    dpi = mpl.rcParams["savefig.dpi"]
+    dpi = fig.dpi if dpi == "figure" else float(dpi)
+    display(Image(data=png, format="png", width=max(1, round(width_px * fig.dpi / dpi))))
+    plt.close(fig)
     return path

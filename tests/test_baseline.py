@@ -82,3 +82,21 @@ def test_check_cli_refuses_a_folder_without_values(tmp_path, capsys):
     from avi_helpers.baseline import main
     assert main(["check", str(tmp_path)]) == 2
     assert "no values file" in capsys.readouterr().err
+
+
+def test_run_differences_sees_every_kind_of_difference(tmp_path):
+    entry = {"reproduced": 1.0, "paper": 2.0, "unit": "-", "note": "n"}
+    base = {"notebook": "nb", "values": {"a": entry, "b": dict(entry)}, "verdicts": {"v": {"status": "confirmed"}},
+            "provenance": {"run_id": "x", "started": "t0"}}
+    a = tmp_path / "a.json"
+    a.write_text(json.dumps(base))
+    same = dict(base, provenance={"run_id": "y", "started": "t1"})      # another run, same numbers
+    cases = {"same": (same, []),
+             "last digit": (dict(base, values={"a": dict(entry, reproduced=1.0 + 2**-52), "b": entry}), ["values:a"]),
+             "note": (dict(base, values={"a": entry, "b": dict(entry, note="m")}), ["values:b"]),
+             "key gone": (dict(base, values={"a": entry}), ["values:b"]),
+             "verdict": (dict(base, verdicts={"v": {"status": "misprint"}}), ["verdicts:v"])}
+    for name, (data, want) in cases.items():
+        b = tmp_path / f"{name}.json"
+        b.write_text(json.dumps(data))
+        assert baseline.run_differences(a, b) == want, name

@@ -1,15 +1,17 @@
-"""Two runs of the same notebook with the same parameters give identical values and verdicts.
+"""Two runs with the same parameters give identical values and verdicts.
 
-The default run is shared with the baseline test; the cheap notebooks run once more here and
-must agree with it to the last digit (the baseline compares every notebook within tolerance).
-A model-file run is checked the same way.
+The notebooks in the paper's configuration: the default run against nbval's run of each
+notebook, a second process, compared to the last digit after nbval's last cell (the items
+``values agree with the default run`` of the root ``conftest.py``). Here: a model-file run,
+whose loader reduces a large model with a sparse eigensolver, run twice from scratch (each
+with a cache of its own) with cheap settings, on the plate isolator of ``data/examples``.
 """
 
 import json
 
-import pytest
-
 from avi_helpers import reproduce
+
+CHEAP_03 = dict(n_freq=800, sweep_y=[-0.14, 0.14], sweep_c=[300.0], damping_factors=[1.5])
 
 
 def _values(out, stem):
@@ -25,16 +27,12 @@ def _run(nb, params, out):
     return path.stem
 
 
-@pytest.mark.parametrize("nb", ["01", "02", "03"])
-def test_rerun_gives_identical_values(nb, default_run, tmp_path):
-    stem = _run(nb, {}, tmp_path)
-    again = _values(tmp_path, stem)
-    assert again == _values(default_run, stem)
-    assert len(again[0]) >= 5
-
-
 def test_model_file_run_is_deterministic(tmp_path):
-    params = {"model_path": "data/examples/plate_isolator.npz"}
+    params = dict(CHEAP_03, model_path="data/examples/plate_isolator.npz")
     a = _run("03", params, tmp_path / "a")
     b = _run("03", params, tmp_path / "b")
-    assert _values(tmp_path / "a", a) == _values(tmp_path / "b", b)
+    va, vb = _values(tmp_path / "a", a), _values(tmp_path / "b", b)
+    assert va == vb and len(va[0]) >= 5
+    v = {k: e["reproduced"] for k, e in va[0].items()}
+    # the values are those of a real run: eq. (38)'s bound holds for the plate's truncation
+    assert 0 < v["err_modal_hinf"] <= v["modal_sum_bound"] * (1 + 1e-8)

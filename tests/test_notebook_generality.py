@@ -1,16 +1,16 @@
 """Notebooks 03-05 run to their end away from the paper's configuration.
 
-Each notebook runs with three parameter sets that are not the paper's (engine model) and on the
-3-DOF chain of ``data/examples`` (03 also on a 2-DOF isolator written here), with
-cheap settings (``quick=True`` where the notebook offers it, coarse frequency grids). Each run
+Each notebook runs with three parameter sets that are not the paper's (engine model) and on a
+small model file: notebook 03 on the 3-DOF chain of ``data/examples`` and on a 2-DOF isolator,
+notebooks 04 and 05 on a 3-DOF chain whose total force has a double zero at s = 0 (both written
+here), with cheap settings (``quick=True`` where the notebook offers it, coarse frequency grids). Each run
 must finish; the runner must label it as not the paper's configuration and set no paper number
 beside ours; and the values it saved must satisfy a property that could fail: error bounds
 (eqs. (33), (38)), the bracket of the gamma iteration, probabilities in [0, 1], the simulated
 attenuation against the one predicted from the frequency responses.
 
-Cost: 13 notebook runs, about 2.3 minutes of CPU (5.5 minutes of wall time on a loaded 2-core
-machine); they cover the runs of ``test_notebook03_small_model.py`` and of the notebook
-tests in ``test_design_notebooks.py``.
+Cost: 13 notebook runs, about 2 minutes of CPU; they cover the runs of the former
+``test_notebook03_small_model.py`` and ``test_design_notebooks.py``.
 """
 
 import json
@@ -38,6 +38,19 @@ def two_dof_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "isolator2.npz"
     save_model(path, np.diag([25.0, 6.0]), k * np.outer(q, q) + Kg, q, [0.0, 1.0], k, c,
                C=c * np.outer(q, q) + 2 * 0.01 / (2 * np.pi * 103.0) * Kg, name="2-DOF isolator")
+    return path
+
+
+@pytest.fixture(scope="module")
+def double_zero_chain(tmp_path_factory):
+    """A 3-DOF chain: a machine held by the active stage alone (so the total force has a double
+    zero at s = 0), a receiver mass and a grounded mass."""
+    q = np.array([1.0, -1.0, 0.0])
+    k, c = 4e4, 250.0
+    Ks = np.array([[0.0, 0, 0], [0, 1e6, -1e6], [0, -1e6, 3e6]])
+    path = tmp_path_factory.mktemp("model") / "chain3.npz"
+    save_model(path, np.diag([40.0, 10.0, 20.0]), k * np.outer(q, q) + Ks, q, [0.0, 1.0, 0.0], k, c,
+               C=c * np.outer(q, q) + 2e-4 * Ks, name="three-mass chain")
     return path
 
 
@@ -132,11 +145,13 @@ def test_04_engine_non_paper_parameters(tmp_path, params):
     _check_04(v, params)
 
 
-def test_04_on_the_3dof_chain_file(tmp_path):
-    data, v, text = _run(tmp_path, "04", dict(quick=True, model_path=str(CHAIN_FILE)))
+def test_04_on_a_chain_with_a_double_zero(tmp_path, double_zero_chain):
+    data, v, text = _run(tmp_path, "04", dict(quick=True, model_path=str(double_zero_chain)))
     _model_file_checks(data)
     assert "clipped to 6" in text                           # order 8 > the model's 6 states
     assert v["design_model_order"] == 6
+    assert "no relative-error reduction" in text            # zeros at s = 0: BST refused, said so
+    assert v["spec40_search_scope"].startswith("quick")
     _check_04(v, {})
 
 
@@ -169,8 +184,10 @@ def test_05_engine_non_paper_parameters(tmp_path, params):
     _check_05(v, params)
 
 
-def test_05_on_the_3dof_chain_file(tmp_path):
-    data, v, text = _run(tmp_path, "05", dict(CHEAP_05, model_path=str(CHAIN_FILE)))
+def test_05_on_a_chain_with_a_double_zero(tmp_path, double_zero_chain):
+    data, v, text = _run(tmp_path, "05", dict(CHEAP_05, model_path=str(double_zero_chain)))
     _model_file_checks(data)
+    assert "clipped to 6" in text
     assert "skipped: this study needs the engine model" in text
+    assert v["delta_stable_bst"] is False                   # zeros of G at s = 0: Delta not stable
     _check_05(v, {}, engine=False)

@@ -130,3 +130,38 @@ def test_best_corner_prefers_fewer_labelled_curves_over_reference_lines():
         plotting.legend_best_corner(ax, loc="upper left")
     with pytest.raises(ValueError, match="corners"):
         plotting.legend_best_corner(ax, corners=("center",))
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 2)])
+def test_in_a_notebook_the_saved_png_is_what_is_shown_drawn_once(shape, tmp_path, monkeypatch):
+    """Under the inline backend save_figure shows the very PNG it wrote, at the width the
+    inline backend would have shown the figure (fig.dpi), and closes the figure so that the
+    end of the cell does not draw it again."""
+    import IPython.display
+
+    shown = []
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: "module://matplotlib_inline.backend_inline")
+    monkeypatch.setattr(IPython.display, "display", lambda obj: shown.append(obj))
+    fig, axs = plotting.subplots(*shape)
+    for ax in np.atleast_1d(axs):
+        ax.semilogx([1, 10, 100], [0, -10, -20], label="curve")
+    draws = []
+    fig.canvas.mpl_connect("draw_event", lambda ev: draws.append(1))
+    path = plotting.save_figure(fig, tmp_path, "fig99_test")
+    (img,) = shown
+    assert img.data == path.read_bytes() and img.data[:8] == b"\x89PNG\r\n\x1a\n"
+    w_png = int.from_bytes(img.data[16:20], "big")
+    assert img.width == round(w_png * fig.dpi / matplotlib.rcParams["savefig.dpi"])
+    assert fig.number not in plt.get_fignums()
+    # one savefig: a layout draw for the tight box and the rendered one (the inline backend's
+    # own rendering at the end of the cell would add two more)
+    assert len(draws) == 2
+
+
+def test_outside_a_notebook_the_figure_is_saved_and_left_open(tmp_path):
+    fig, ax = plotting.subplots()
+    ax.plot([0, 1], [0, 1])
+    path = plotting.save_figure(fig, tmp_path, "fig98_test")
+    assert path.read_bytes()[:4] == b"\x89PNG" and fig.number in plt.get_fignums()
+    with pytest.raises(ValueError, match="figNN_what"):
+        plotting.save_figure(fig, tmp_path, "fig98_test.png")

@@ -120,3 +120,23 @@ def test_parameters_reach_the_notebook_as_values_not_their_text():
     assert type(parameter_value(np.int64(3), "n")) is int
     with pytest.raises(ValueError, match="'s'.*set"):
         parameter_value({1, 2}, "s")
+
+
+def test_the_runner_reads_notebooks_without_the_slow_iri_checker():
+    """jsonschema's optional IRI checker (rfc3987_syntax, 3 s to import) stays out of the
+    runner's process, and nbformat still validates: a notebook missing a required field is
+    refused, the project's notebooks pass."""
+    import subprocess
+    import sys
+
+    code = ("import sys, avi_helpers.reproduce, nbformat, papermill\n"
+            "assert sys.modules.get('rfc3987_syntax') is None\n"
+            "nb = nbformat.read('notebooks/01_modal_theory.ipynb', as_version=4)\n"
+            "nbformat.validate(nb)\n"
+            "del nb['cells'][0]['source']\n"
+            "try:\n    nbformat.validate(nb)\nexcept nbformat.ValidationError:\n    print('refused')\n")
+    from avi_helpers.paths import REPO_ROOT
+
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "refused"

@@ -21,7 +21,12 @@ from .analysis import (balanced_reduction, dominant_sweep, feasible_order, mode_
 from .report import Section
 
 __all__ = ["DAMPING_GROUPS", "dominant_set", "fail_bands", "truncation_condition_bands", "sec34_numbers",
-           "damping_variants", "subframe_rb_directions", "pole_zero_study", "sec34_text_readings"]
+           "damping_variants", "subframe_rb_directions", "pole_zero_study", "sec34_text_readings",
+           "CHECK_REFINE_POINTS"]
+
+#: Refinement points of the dense grid on which Sec. 3.4's errors are checked against the
+#: unreduced plant, shared among its resonances (at most 400 and at least 40 each).
+CHECK_REFINE_POINTS = 20000
 
 #: The damping groups of the dominant-set study: name -> parameter paths (``plain`` tree).
 DAMPING_GROUPS = {"B1 axial (passive stage)": ["bushings.B1.c.0"], "B2 axial": ["bushings.B2.c.0"],
@@ -156,10 +161,12 @@ def sec34_numbers(mf, G_force, dom, w, vb, much_smaller, engine=True):
     vb.add("modal_sum_bound", mt.bound, paper=paper_number("eq38_modal_sum_bound"), source="eq. (38)")
     vb.add("bt_bound", br["bound"], paper=paper_number("eq33_bt_bound"), source="eq. (33)")
     # independent check: the errors against the direct frequency response of the unreduced plant,
-    # on a grid from DC past every pole, refined around each resonance
+    # on a grid from DC past every pole, refined around each resonance (400 points each, fewer
+    # for a model of more than 50 resonances: about 20000 refinement points in all)
     fp = mf.f_hz[mf.f_hz > 0]
-    w_c = np.concatenate([[0.0], 2 * np.pi * freq_grid(fp.min() / 10, fp.max() * 10, 3000,
-                                                       refine=mf.f_damped_hz[mf.f_damped_hz > 0], refine_n=400)])
+    res = mf.f_damped_hz[mf.f_damped_hz > 0]
+    w_c = np.concatenate([[0.0], 2 * np.pi * freq_grid(fp.min() / 10, fp.max() * 10, 3000, refine=res,
+                                                       refine_n=int(min(400, max(40, CHECK_REFINE_POINTS // max(res.size, 1)))))])
     H1D_direct = frequency_response(G_force, w_c) - 1.0      # eq. (8): H_1 = 1 + H_1D
     sec.data["grid_modal"] = e_m = np.abs(H1D_direct - mf.frf(w_c, modes=keep, with_d=False)).max()
     sec.data["grid_balanced"] = e_b = np.abs(H1D_direct - frequency_response(br["sys"], w_c)).max()
