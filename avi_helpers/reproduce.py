@@ -220,12 +220,31 @@ def _cache_environment(root, use_cache):
     return {ENV_DIR: str(Path(root) / "cache"), ENV_OFF: None if use_cache else "1"}
 
 
-def _execute(nb, out, params, cwd, progress, env=None):
+def _execute(nb, out, params, cwd, progress, env=None, kernel_name="python3"):
     """Run one notebook with papermill (its kernel sees ``env`` in its environment); return
     ``(error text or None, seconds, started)``."""
     started, t0 = now_iso(), time.perf_counter()
     with kernel_environment(env or {}):
-        return _execute_here(nb, out, params, cwd, progress, started, t0)
+        return _execute_here(nb, out, params, cwd, progress, started, t0, kernel_name)
+
+
+@contextlib.contextmanager
+def _kernel_name(kernels):
+    """The kernel spec the notebooks of a run use: ``"plain"`` ordinary kernels; ``"preimported"``
+    kernels forked from a server that has imported the scientific stack once
+    (:mod:`avi_helpers.kernels`): the one already running in this process, else one started
+    for the run."""
+    if kernels == "plain":
+        yield "python3"
+        return
+    from .kernels import KernelServer
+
+    server = KernelServer.running()
+    if server is not None:
+        yield server.kernel_name
+        return
+    with KernelServer() as server:
+        yield server.kernel_name
 
 
 #: Attempts to start a notebook's kernel: a kernel that dies before it answers (for example
@@ -233,14 +252,14 @@ def _execute(nb, out, params, cwd, progress, env=None):
 KERNEL_START_ATTEMPTS = 3
 
 
-def _execute_here(nb, out, params, cwd, progress, started, t0):
+def _execute_here(nb, out, params, cwd, progress, started, t0, kernel_name="python3"):
     import papermill as pm
 
     for attempt in range(KERNEL_START_ATTEMPTS):
         try:
             # the kernel's own log stays at errors: its start-up notice about local TCP
             # transport is noise in a headless run (notebook output and warnings are unaffected)
-            pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name="python3",
+            pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name=kernel_name,
                                 cwd=str(cwd), progress_bar=progress,
                                 extra_arguments=["--IPKernelApp.log_level=ERROR"])
             err = None
@@ -276,7 +295,7 @@ def parameter_value(value, name="parameter"):
 
 
 def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DIR, html=True,
-        progress=True, log=print, jobs=1, use_cache=True):
+        progress=True, log=print, jobs=1, use_cache=True, kernels="preimported"):
     """Execute notebooks; return ``{stem: None or error text}``.
 
     Parameters
@@ -297,12 +316,19 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         Let the notebooks share expensive products through the cache in
         ``<output folder>/cache`` (:mod:`avi_helpers.cache`); False computes everything
         afresh and neither reads nor writes the cache.
+    kernels : {"preimported", "plain"}
+        ``"preimported"``: each notebook's kernel is forked from one process that has
+        imported numpy, scipy, python-control, matplotlib and IPython
+        (:mod:`avi_helpers.kernels`), which saves about 1.5 s per notebook; ``"plain"``: an
+        ordinary ``python3`` kernel each. Both give the same values.
     """
     params = {k: parameter_value(v, k) for k, v in dict(params or {}).items()}
     if "output_dir" in params:
         raise ValueError("set the output folder with output_dir=..., not as a parameter")
     if not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a whole number >= 1, got {jobs!r}")
+    if kernels not in ("preimported", "plain"):
+        raise ValueError(f"kernels must be 'preimported' or 'plain', got {kernels!r}")
     notebooks = find_notebooks(selection, notebooks_dir)
     if not notebooks:
         raise ValueError(f"no notebooks found in {notebooks_dir}")
@@ -322,26 +348,27 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
                   Path(notebooks_dir)) for nb in notebooks}
     env = _cache_environment(root, use_cache)
     results = {}
-    if jobs == 1 or len(notebooks) == 1:
-        for nb in notebooks:
-            log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
-            results[nb] = _execute(*tasks[nb], progress, env)
-            _report(results[nb], log)
-    else:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        log(f"== {len(notebooks)} notebooks, {min(jobs, len(notebooks))} at a time")
-        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(notebooks)),
-                                    mp_context=mp.get_context("spawn")) as pool:
-            # longest first (by the previous run's times, else the later notebooks first),
-            # so that the longest notebook does not start last
-            futures = {nb: pool.submit(_execute, *tasks[nb], False, env)
-                       for nb in _longest_first(notebooks, previous)}
-            for nb in notebooks:                      # reported in notebook order
-                results[nb] = futures[nb].result()
+    with _kernel_name(kernels) as kernel_name:
+        if jobs == 1 or len(notebooks) == 1:
+            for nb in notebooks:
                 log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
+                results[nb] = _execute(*tasks[nb], progress, env, kernel_name)
                 _report(results[nb], log)
+        else:
+            import concurrent.futures as cf
+            import multiprocessing as mp
+
+            log(f"== {len(notebooks)} notebooks, {min(jobs, len(notebooks))} at a time")
+            with cf.ProcessPoolExecutor(max_workers=min(jobs, len(notebooks)),
+                                        mp_context=mp.get_context("spawn")) as pool:
+                # longest first (by the previous run's times, else the later notebooks first),
+                # so that the longest notebook does not start last
+                futures = {nb: pool.submit(_execute, *tasks[nb], False, env, kernel_name)
+                           for nb in _longest_first(notebooks, previous)}
+                for nb in notebooks:                      # reported in notebook order
+                    results[nb] = futures[nb].result()
+                    log(f"== {nb.stem}  parameters: {tasks[nb][2]}")
+                    _report(results[nb], log)
     status, manifest = {}, {}
     for nb in notebooks:
         out, p = tasks[nb][1], tasks[nb][2]
@@ -370,7 +397,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             if html:
                 _export_html(out, root / "html" / f"{nb.stem}.html")
     cache_state = env[ENV_DIR] if use_cache else "off"
-    (root / "run.json").write_text(json.dumps({"run_id": run_id, "cache": cache_state,
+    (root / "run.json").write_text(json.dumps({"run_id": run_id, "cache": cache_state, "kernels": kernels,
                                                "notebooks": manifest},
                                               indent=1, default=str) + "\n")
     all_stems = [b.stem for b in find_notebooks(None, notebooks_dir)]
@@ -425,11 +452,16 @@ def main(argv=None):
                     help="compute everything afresh: neither read nor write <output>/cache")
     ap.add_argument("-j", "--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="notebooks run at once, one kernel each (default: 2, or 1 on one core)")
+    ap.add_argument("--plain-kernels", action="store_true",
+                    help="start an ordinary kernel for each notebook instead of forking it from one "
+                         "process that has imported the scientific stack (same values, about 1.5 s "
+                         "more per notebook)")
     args = ap.parse_args(argv)
     params = {k: parse_value(v) for k, v in args.parameter}
     try:
         status = run(args.notebooks, params, args.output_dir, html=not args.no_html,
-                     jobs=args.jobs, progress=args.jobs == 1, use_cache=not args.no_cache)
+                     jobs=args.jobs, progress=args.jobs == 1, use_cache=not args.no_cache,
+                     kernels="plain" if args.plain_kernels else "preimported")
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -11,9 +11,10 @@ nominal subframe basis, closed-loop poles, worst in-band |S0| on 200 points), ag
 plain route (the whole engine model built again, ``control.frequency_response`` of the
 closed-loop S); ratio of the per-plant medians over the same samples.
 
-``reproduce_all``: every notebook headless, one at a time with the cache off (the baseline),
-against two at a time with the cache (``make reproduce``'s default), from an empty cache
-(``cold_s``) and again into the same folder (``ours_s``, warm); medians of 3 rounds.
+``reproduce_all``: every notebook headless, one at a time with the cache off and an ordinary
+kernel each (the baseline), against ``make reproduce``'s default: two at a time with the cache
+and kernels forked from one pre-imported process (a server started by the run), from an
+empty cache (``cold_s``) and again into the same folder (``ours_s``, warm); medians of 3 rounds.
 
 ``reproduce_memory``: the peak memory (PSS summed over the process tree) of one whole
 ``python -m avi_helpers.reproduce`` run, HTML included, from an empty cache.
@@ -126,19 +127,19 @@ def _max_rel_diff(a, b):
 
 
 def bench_reproduce_all(repeat=3):
-    """Every notebook headless (no HTML): the baseline one at a time with the cache off, ours
-    two at a time with the cache, from an empty cache (``cold``) and once more into the same
-    output folder (``warm``: every cached product found). Medians over ``repeat`` rounds;
-    ``max_rel_err`` is the largest relative difference of any reproduced number between the
-    serial uncached run and the warm cached one."""
+    """Every notebook headless (no HTML): the baseline one at a time with the cache off and
+    ordinary kernels, ours two at a time with the cache and forked kernels, from an empty
+    cache (``cold``) and once more into the same output folder (``warm``: every cached product
+    found). Medians over ``repeat`` rounds; ``max_rel_err`` is the largest relative difference
+    of any reproduced number between the serial uncached run and the warm cached one."""
     import tempfile
 
     from avi_helpers import reproduce
 
-    def one(out, jobs, use_cache):
+    def one(out, jobs, use_cache, kernels="preimported"):
         t0 = time.perf_counter()
         status = reproduce.run(None, {}, output_dir=out, html=False, progress=False,
-                               log=lambda *a: None, jobs=jobs, use_cache=use_cache)
+                               log=lambda *a: None, jobs=jobs, use_cache=use_cache, kernels=kernels)
         if any(status.values()):
             raise RuntimeError(f"a notebook failed: {status}")
         return time.perf_counter() - t0
@@ -147,7 +148,7 @@ def bench_reproduce_all(repeat=3):
     err = 0.0
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
-            times["serial"].append(one(a, 1, False))
+            times["serial"].append(one(a, 1, False, "plain"))
             times["cold"].append(one(b, 2, True))
             times["warm"].append(one(b, 2, True))
             err = max(err, _max_rel_diff(_numbers(Path(a) / "values"), _numbers(Path(b) / "values")))
