@@ -43,13 +43,15 @@ browser:
 	  else echo "the JupyterLab browser test needs Chromium at $(CHROMIUM): install Debian's chromium package, or set CHROMIUM=/path/to/chromium"; exit 1; fi; }
 
 # The unit tests; every notebook executed once in the paper's configuration (the shared default
-# run of conftest.py, which the baseline, determinism and notebook-execution tests read) and
-# checked by nbval as a reader opens it (its kernels read the default run's cache instead of
-# recomputing the expensive products), on two pytest workers, each notebook's cells on one;
-# then JupyterLab in a real browser. TEST_ARGS adds pytest options (e.g. TEST_ARGS="-n 0").
+# run of conftest.py, started in the background as soon as the tests are collected, which the
+# baseline, determinism and notebook-execution tests read) and checked by nbval as a reader
+# opens it (its kernels share the default run's cache instead of recomputing the expensive
+# products), on two pytest workers, each notebook's cells on one; kernels forked from one
+# pre-imported process per worker (avi_helpers.kernels); then JupyterLab in a real browser.
+# TEST_ARGS adds pytest options (e.g. TEST_ARGS="-n 0").
 TEST_ARGS ?=
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q -m "not browser" -n 2 --dist loadfile $(TEST_ARGS) tests --nbval-lax --nbval-current-env notebooks
+	$(BIN)/python -m pytest -q -m "not browser" -n 2 --dist loadfile $(TEST_ARGS) tests --nbval-lax --nbval-kernel-name avi-preimported notebooks
 	$(BIN)/python -m pytest -q -rA -m browser tests/test_lab_browser.py
 
 # JupyterLab driven in a real headless Chromium: every notebook through the UI, three at a

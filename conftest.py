@@ -2,10 +2,11 @@
 
 ``default_run`` executes every notebook once in the paper's configuration, with the headless
 runner (two kernels at a time, its cache in its own output folder); the baseline,
-determinism, stray-output and execution tests read that run. Under pytest-xdist (``make
-test`` runs two workers) it is made once for all workers: the first worker that needs it
-makes it in the session's shared temporary folder while holding a lock, the others wait and
-read it.
+determinism, stray-output and execution tests read that run. It is made once per session,
+for all pytest-xdist workers (``make test`` runs two): as soon as the tests are collected, the
+first worker starts it in a background process, in the session's shared temporary folder,
+which holds a lock until it has finished; the workers go on with the other tests, and those
+that read the run wait for the lock.
 
 nbval then checks the notebooks as a reader opens them (``notebooks/``, each in a kernel of
 its own, every cell run without error). Its kernels use the default run's cache, so that the
@@ -13,13 +14,18 @@ expensive products (the subject, the design procedure, the searches, the Monte C
 read back, verified, instead of computed a second time; they write their figures and values
 to a folder of their own (``AVI_REPRO_INTERACTIVE_OUTPUT``), never into ``results/``.
 
+Kernels: each test process runs one kernel server (``kernel_server``), from which the headless
+runs and nbval fork their kernels (:mod:`avi_helpers.kernels`); the default run forks its
+own from a server of its own process.
+
 Determinism: after nbval's last cell of a notebook, one more item of that notebook (``values
 agree with the default run``) compares the values and verdicts its kernel saved with the
-default run's, to the last digit. The two are separate processes; nbval's kernel reads the
-expensive cached products back from the default run, and computes everything else again.
+default run's, to the last digit. The two are separate processes, forked from different
+servers; nbval's kernel shares the expensive cached products with the default run (each is
+computed once, by whichever gets to it first), and computes everything else again.
 
-Order: the tests that read the default run first (the run starts at once, the other worker
-goes on with the rest meanwhile), nbval's notebook cells last.
+Order: the tests that read the default run after the others (so that it has finished by
+then), nbval's notebook cells last.
 """
 
 import contextlib
@@ -31,6 +37,7 @@ import pytest
 from avi_helpers import reproduce
 from avi_helpers.baseline import run_differences
 from avi_helpers.cache import ENV_DIR, ENV_OFF
+from avi_helpers.kernels import KernelServer
 from avi_helpers.paths import INTERACTIVE_ENV
 from avi_helpers.progress import PROGRESS_ENV
 from avi_helpers.values import load_values
@@ -52,13 +59,18 @@ class ValuesAgreeItem(pytest.Item):
         return self.path, None, f"{self.path.name}: {self.name}"
 
 
+def _needs_default_run(item):
+    return item.path.suffix == ".ipynb" or "default_run" in getattr(item, "fixturenames", ())
+
+
 def pytest_collection_modifyitems(config, items):
-    """Default-run tests first, nbval's notebook cells last (a stable sort: the same order on
-    every worker), each notebook's cells followed by its determinism item."""
+    """The tests that read the default run after the others, nbval's notebook cells last (a
+    stable sort: the same order on every worker), each notebook's cells followed by its
+    determinism item."""
     def rank(item):
         if item.path.suffix == ".ipynb":
             return 2
-        return 0 if "default_run" in getattr(item, "fixturenames", ()) else 1
+        return 1 if _needs_default_run(item) else 0
     items.sort(key=rank)
     last = {}
     for i, item in enumerate(items):
@@ -66,6 +78,24 @@ def pytest_collection_modifyitems(config, items):
             last[item.parent] = i
     for parent, i in sorted(last.items(), key=lambda kv: -kv[1]):
         items.insert(i + 1, ValuesAgreeItem.from_parent(parent, name="values agree with the default run"))
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """Under ``--dist loadfile``: a notebook's cells (one kernel) go to one worker together, in
+    order, but every other test is a unit of its own, in collection order, so that the two
+    workers stay busy to the end (whole test files as units leave one worker idle while the
+    other runs the last long file)."""
+    if config.getvalue("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class NotebookFileScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid):
+            path = nodeid.split("::", 1)[0]
+            return path if path.endswith(".ipynb") else nodeid
+
+    config.option.loadscopereorder = False          # keep the collection order
+    return NotebookFileScheduling(config, log)
 
 
 @contextlib.contextmanager
@@ -88,18 +118,93 @@ def _shared_dir(config):
     return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
 
 
+_DEFAULT_RUN = "import conftest, pathlib, sys; conftest.make_default_run(pathlib.Path(sys.argv[1]))"
+
+
+def make_default_run(out):
+    """Run every notebook in the paper's configuration into ``out`` (two at a time, the cache
+    in ``out/cache``); record the status in ``out/test_status.json``."""
+    status = reproduce.run(None, params={}, output_dir=out, html=False, progress=False,
+                           log=lambda *a: None, jobs=2)
+    (out / "test_status.json").write_text(json.dumps(status))
+    return status
+
+
+def pytest_collection_finish(session):
+    """If this session's tests read the default run, start it at once in a process of its own
+    (unless another worker did): the workers go on with the other tests meanwhile, and the
+    tests that read it wait for it (``default_run_dir``). The process holds the run's lock
+    until it has written its status; a run that died without one is made again in-process."""
+    if not any(_needs_default_run(item) for item in session.items):
+        return
+    try:
+        _start_default_run(session.config)
+    finally:
+        # the default run is what the tests that read it, and nbval's kernels, wait for: the
+        # test processes (and the kernels they start) yield the CPU to it when it is scarce
+        os.nice(DEFAULT_RUN_PRIORITY)
+
+
+#: How much lower (``nice``) the test processes run than the background default run.
+DEFAULT_RUN_PRIORITY = 5
+
+
+def _start_default_run(config):
+    import fcntl
+    import subprocess
+    import sys
+
+    out = _shared_dir(config) / "default_run"
+    fh = open(out.with_name("default_run.lock"), "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:               # another worker is starting or making it
+        fh.close()
+        return
+    try:
+        if (out / "test_status.json").exists():
+            return
+        out.mkdir(exist_ok=True)
+        with open(out.with_name("default_run.log"), "w") as log:
+            # the child inherits the locked file: the lock is held until it exits
+            subprocess.Popen([sys.executable, "-c", _DEFAULT_RUN, str(out)], pass_fds=(fh.fileno(),),
+                             stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                             cwd=str(reproduce.REPO_ROOT))
+    finally:
+        fh.close()
+
+
 def default_run_dir(config):
-    """The output folder of the session's default run, made on first use (under a lock)."""
+    """The output folder of the session's default run and its status, waiting for the run
+    started at collection (made here, under the lock, if there is none)."""
     out = _shared_dir(config) / "default_run"
     with _locked(out.with_name("default_run.lock")):
         if (out / "test_status.json").exists():
             status = json.loads((out / "test_status.json").read_text())
         else:
             out.mkdir(exist_ok=True)
-            status = reproduce.run(None, params={}, output_dir=out, html=False, progress=False,
-                                   log=lambda *a: None, jobs=2)
-            (out / "test_status.json").write_text(json.dumps(status))
+            status = make_default_run(out)
     return out, status
+
+
+def _kernel_server():
+    """This test process's kernel server (:mod:`avi_helpers.kernels`), started on first use
+    and stopped at the end of the session."""
+    return KernelServer.running() or KernelServer().start()
+
+
+def pytest_sessionfinish(session):
+    server = KernelServer.running()
+    if server is not None:
+        server.stop()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def kernel_server():
+    """One kernel server per test process: the headless runs of the tests, and nbval (``make
+    test`` passes ``--nbval-kernel-name avi-preimported``), fork their kernels from it instead
+    of importing the scientific stack in each."""
+    return _kernel_server()
 
 
 @pytest.fixture(scope="session")
@@ -115,11 +220,15 @@ def default_run(request):
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_setup(item):
     """An nbval notebook's kernel starts (in its file's setup) with the default run's cache on
-    and an output folder of its own; the environment is restored right after."""
+    and an output folder of its own; the environment is restored right after. It need not
+    wait for the default run: a product that the default run is computing is waited for
+    (the cache's entry lock) and read back; one it has not reached yet is computed by nbval's
+    kernel, and the default run reads it back."""
     if item.path.suffix != ".ipynb":
         yield
         return
-    out, _ = default_run_dir(item.config)
+    _kernel_server()
+    out = _shared_dir(item.config) / "default_run"
     env = {ENV_DIR: str(out / "cache"), ENV_OFF: None, PROGRESS_ENV: "0",
            INTERACTIVE_ENV: str(_shared_dir(item.config) / "nbval_output")}
     with reproduce.kernel_environment(env):

@@ -210,7 +210,8 @@ def response_function(A, B, C, D, eig=None):
     A, B, C, D : array_like
         A SISO realisation (balance it first, e.g. with :func:`diagonal_balance`).
     eig : tuple, optional
-        ``(lam, V)`` of ``A`` when already computed (:func:`block_eig`).
+        ``(lam, V)`` of ``A`` when already computed (:func:`block_eig`), or ``(lam, V,
+        cond(V))`` to share the condition number too (several outputs of one ``A``).
     """
     A, B, C, D = (np.array(m, dtype=float, ndmin=2) for m in (A, B, C, D))
     if B.shape[1] != 1 or C.shape[0] != 1:
@@ -219,8 +220,9 @@ def response_function(A, B, C, D, eig=None):
     d0 = D[0, 0]
     if A.shape[0] == 0:
         return lambda w: np.full(np.shape(np.atleast_1d(w)), d0, dtype=complex)
-    lam, V = block_eig(A) if eig is None else eig
-    if not np.linalg.cond(V) < 1e6:
+    lam, V = (block_eig(A) if eig is None else eig)[:2]
+    cond_v = eig[2] if eig is not None and len(eig) > 2 else np.linalg.cond(V)
+    if not cond_v < 1e6:
         eye = np.eye(A.shape[0])
         return lambda w: np.array([(C @ np.linalg.solve(1j * x * eye - A, B))[0, 0]
                                    for x in np.atleast_1d(w)]) + d0

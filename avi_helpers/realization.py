@@ -232,7 +232,8 @@ def frequency_response_function(sys, method="auto"):
     # displacement-type outputs q^T x, v^T x on the states [S eta, eta'] (D = 0, CB = 0)
     n = system.n
     B = np.concatenate([np.zeros(n), pq])[:, None]
-    eig = block_eig(A)
+    lam, V = block_eig(A)
+    eig = (lam, V, np.linalg.cond(V))           # one eigen-decomposition, two outputs
     zero = np.zeros((1, 1))
     disp = response_function(A, B, np.concatenate([pv / S, np.zeros(n)])[None, :], zero, eig)
     if output == "disp":

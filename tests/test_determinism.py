@@ -3,13 +3,15 @@
 The notebooks in the paper's configuration: the default run against nbval's run of each
 notebook, a second process, compared to the last digit after nbval's last cell (the items
 ``values agree with the default run`` of the root ``conftest.py``). Here: a model-file run,
-whose loader reduces a large model with a sparse eigensolver, run twice from scratch (each
-with a cache of its own) with cheap settings, on the plate isolator of ``data/examples``.
+twice from scratch (each with a cache of its own) with cheap settings, on an 848-DOF plate
+isolator that the loader reduces to 30 modes with its sparse shift-invert eigensolver.
 """
 
 import json
 
 from avi_helpers import reproduce
+from avi_helpers.model_io import save_model
+from avi_helpers.structures import large_plate_isolator
 
 CHEAP_03 = dict(n_freq=800, sweep_y=[-0.14, 0.14], sweep_c=[300.0], damping_factors=[1.5])
 
@@ -28,11 +30,13 @@ def _run(nb, params, out):
 
 
 def test_model_file_run_is_deterministic(tmp_path):
-    params = dict(CHEAP_03, model_path="data/examples/plate_isolator.npz")
+    path = save_model(tmp_path / "plate848.npz", **large_plate_isolator(900))
+    params = dict(CHEAP_03, model_path=str(path), n_modes=30)
     a = _run("03", params, tmp_path / "a")
     b = _run("03", params, tmp_path / "b")
     va, vb = _values(tmp_path / "a", a), _values(tmp_path / "b", b)
     assert va == vb and len(va[0]) >= 5
+    assert "848 DOFs reduced to 30 modes" in va[0]["model"]["note"]
     v = {k: e["reproduced"] for k, e in va[0].items()}
     # the values are those of a real run: eq. (38)'s bound holds for the plate's truncation
     assert 0 < v["err_modal_hinf"] <= v["modal_sum_bound"] * (1 + 1e-8)

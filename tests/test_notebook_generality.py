@@ -1,7 +1,8 @@
 """Notebooks 03-05 run to their end away from the paper's configuration.
 
 Each notebook runs with three parameter sets that are not the paper's (engine model) and on a
-small model file: notebook 03 on the 3-DOF chain of ``data/examples`` and on a 2-DOF isolator,
+small model file: notebook 03 on the 3-DOF chain and the plate isolator (reduced to 30 modes)
+of ``data/examples`` and on a 2-DOF isolator,
 notebooks 04 and 05 on a 3-DOF chain whose total force has a double zero at s = 0 (both written
 here), with cheap settings (``quick=True`` where the notebook offers it, coarse frequency grids). Each run
 must finish; the runner must label it as not the paper's configuration and set no paper number
@@ -9,7 +10,7 @@ beside ours; and the values it saved must satisfy a property that could fail: er
 (eqs. (33), (38)), the bracket of the gamma iteration, probabilities in [0, 1], the simulated
 attenuation against the one predicted from the frequency responses.
 
-Cost: 13 notebook runs, about 2 minutes of CPU; they cover the runs of the former
+Cost: 14 notebook runs, about 1.5 minutes of CPU; they cover the runs of the former
 ``test_notebook03_small_model.py`` and ``test_design_notebooks.py``.
 """
 
@@ -20,7 +21,7 @@ import pytest
 
 from avi_helpers import reproduce
 from avi_helpers.model_io import save_model
-from avi_helpers.structures import CHAIN_FILE
+from avi_helpers.structures import CHAIN_FILE, EXAMPLE_FILE
 from avi_helpers.values import comparison_rows
 
 CHEAP_03 = dict(n_freq=800, sweep_y=[-0.14, 0.14], sweep_c=[300.0], damping_factors=[1.5])
@@ -112,6 +113,14 @@ def test_03_on_small_model_files(tmp_path, which, two_dof_file):
     # the paper's order 8 cannot be kept: clipped, with a note, below the full order
     assert v["n_reduced_used"] < 2 * n_dof and "not possible" in data["values"]["n_reduced_used"]["note"]
     assert 0 < v["err_modal_hinf"] <= v["modal_sum_bound"] * (1 + 1e-8)
+
+
+def test_03_on_the_example_plate_file_reduced_by_the_loader(tmp_path):
+    data, v, _ = _run(tmp_path, "03", dict(CHEAP_03, model_path=str(EXAMPLE_FILE), n_modes=30))
+    _model_file_checks(data)
+    assert "269 DOFs reduced to 30 modes" in data["values"]["model"]["note"]
+    assert v["n_reduced_used"] == 8                 # the paper's order fits in 60 states
+    _check_03(v)
 
 
 # --- notebook 04 -----------------------------------------------------------------------------

@@ -99,3 +99,23 @@ def test_bad_inputs():
         mf.mode(2)
     with pytest.raises(ValueError, match="w contains NaN"):
         mf.frf(np.array([1.0, np.nan]))
+
+
+def test_response_function_shares_an_eigen_decomposition_and_its_condition():
+    """Passing (lam, V, cond V) gives the same response as (lam, V) and as the direct solve; a
+    condition number above the threshold switches to the solve per frequency."""
+    from avi_helpers.lti import block_eig, response_function
+
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((8, 8)) - 4 * np.eye(8)
+    B, C, D = rng.standard_normal((8, 1)), rng.standard_normal((1, 8)), np.array([[0.3]])
+    w = np.geomspace(0.1, 100, 50)
+    lam, V = block_eig(A)
+    direct = np.array([(C @ np.linalg.solve(1j * x * np.eye(8) - A, B))[0, 0] for x in w]) + 0.3
+    two = response_function(A, B, C, D, (lam, V))(w)
+    three = response_function(A, B, C, D, (lam, V, np.linalg.cond(V)))(w)
+    assert np.array_equal(two, three)
+    assert np.allclose(three, direct, rtol=1e-10, atol=0)
+    # told that V is ill-conditioned, it solves per frequency (to round-off, the same numbers)
+    solved = response_function(A, B, C, D, (lam, V, 1e9))(w)
+    assert np.allclose(solved, direct, rtol=1e-12, atol=0) and not np.array_equal(solved, three)
