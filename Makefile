@@ -51,7 +51,7 @@ browser:
 # TEST_ARGS adds pytest options (e.g. TEST_ARGS="-n 0").
 TEST_ARGS ?=
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q -m "not browser" -n 2 --dist loadfile $(TEST_ARGS) tests --nbval-lax --nbval-kernel-name avi-preimported notebooks
+	$(BIN)/python -m pytest -q -m "not browser" -n 2 --dist loadfile --no-loadscope-reorder $(TEST_ARGS) tests --nbval-lax --nbval-kernel-name avi-preimported notebooks
 	$(BIN)/python -m pytest -q -rA -m browser tests/test_lab_browser.py
 
 # JupyterLab driven in a real headless Chromium: every notebook through the UI, three at a

@@ -64,13 +64,17 @@ def _needs_default_run(item):
 
 
 def pytest_collection_modifyitems(config, items):
-    """The tests that read the default run after the others, nbval's notebook cells last (a
-    stable sort: the same order on every worker), each notebook's cells followed by its
-    determinism item."""
+    """The order of the session (a stable sort: the same order on every worker, which ``make
+    test`` keeps with ``--no-loadscope-reorder``): the modules that run notebooks headless
+    (``notebook_runs``) first, as the longest work, then the other tests, then those that read
+    the default run (which has finished by then), nbval's notebook cells last, each
+    notebook's cells followed by its determinism item."""
     def rank(item):
         if item.path.suffix == ".ipynb":
+            return 3
+        if _needs_default_run(item):
             return 2
-        return 1 if _needs_default_run(item) else 0
+        return 0 if item.get_closest_marker("notebook_runs") else 1
     items.sort(key=rank)
     last = {}
     for i, item in enumerate(items):
@@ -79,23 +83,6 @@ def pytest_collection_modifyitems(config, items):
     for parent, i in sorted(last.items(), key=lambda kv: -kv[1]):
         items.insert(i + 1, ValuesAgreeItem.from_parent(parent, name="values agree with the default run"))
 
-
-def pytest_xdist_make_scheduler(config, log):
-    """Under ``--dist loadfile``: a notebook's cells (one kernel) go to one worker together, in
-    order, but every other test is a unit of its own, in collection order, so that the two
-    workers stay busy to the end (whole test files as units leave one worker idle while the
-    other runs the last long file)."""
-    if config.getvalue("dist") != "loadfile":
-        return None
-    from xdist.scheduler import LoadScopeScheduling
-
-    class NotebookFileScheduling(LoadScopeScheduling):
-        def _split_scope(self, nodeid):
-            path = nodeid.split("::", 1)[0]
-            return path if path.endswith(".ipynb") else nodeid
-
-    config.option.loadscopereorder = False          # keep the collection order
-    return NotebookFileScheduling(config, log)
 
 
 @contextlib.contextmanager
@@ -135,7 +122,7 @@ def pytest_collection_finish(session):
     (unless another worker did): the workers go on with the other tests meanwhile, and the
     tests that read it wait for it (``default_run_dir``). The process holds the run's lock
     until it has written its status; a run that died without one is made again in-process."""
-    if not any(_needs_default_run(item) for item in session.items):
+    if session.config.option.collectonly or not any(_needs_default_run(item) for item in session.items):
         return
     try:
         _start_default_run(session.config)
@@ -233,3 +220,4 @@ def pytest_runtest_setup(item):
            INTERACTIVE_ENV: str(_shared_dir(item.config) / "nbval_output")}
     with reproduce.kernel_environment(env):
         yield
+

@@ -38,15 +38,11 @@ from pathlib import Path
 
 from .cache import ENV_DIR, ENV_OFF
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
+from .startup import skip_iri_checker
 from .values import (code_provenance, file_sha256, load_values, now_iso, write_comparison,
                      write_ledger)
 
-# papermill reads notebooks through nbformat, which validates them with jsonschema; jsonschema
-# imports the optional rfc3987_syntax when it is installed (JupyterLab's dependencies bring
-# it), and that compiles 38 grammars on import, 3 s, for its 'iri' string format. The notebook
-# schema uses no string format, so the runner's process goes without it (jsonschema then
-# simply has no 'iri' checker; a process that imported it already keeps it).
-sys.modules.setdefault("rfc3987_syntax", None)
+skip_iri_checker()           # papermill validates notebooks without jsonschema's slow IRI checker
 
 __all__ = ["kernel_environment", "parameter_value", "find_notebooks", "parse_value",
            "check_parameters", "notebook_defaults", "notebook_title", "PRESENTATION_PARAMETERS",

@@ -9,11 +9,14 @@ isolator that the loader reduces to 30 modes with its sparse shift-invert eigens
 
 import json
 
+import pytest
+
 from avi_helpers import reproduce
 from avi_helpers.model_io import save_model
 from avi_helpers.structures import large_plate_isolator
+from generality import CHEAP_03
 
-CHEAP_03 = dict(n_freq=800, sweep_y=[-0.14, 0.14], sweep_c=[300.0], damping_factors=[1.5])
+pytestmark = pytest.mark.notebook_runs          # scheduled first: the longest work
 
 
 def _values(out, stem):

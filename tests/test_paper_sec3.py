@@ -18,6 +18,8 @@ from avi_helpers.reduction import gramians, hankel_singular_values, sdof_gramian
 from avi_helpers.two_dof import (block_damping, compare_gramians, hsv_fast, joint_fit, scan_eq27,
                                  truncation_coupling, two_dof_reductions)
 
+pytestmark = pytest.mark.notebook_runs          # scheduled first: the longest work
+
 HSV30 = np.array(paper_number("eq30_hsv"))
 WC28 = np.array(paper_number("eq28_Wc"))
 WO29 = np.array(paper_number("eq29_Wo"))

@@ -10,6 +10,8 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 from avi_helpers import reproduce
 
+pytestmark = pytest.mark.notebook_runs          # scheduled first: the longest work
+
 BODY = """
 import json, os, pathlib
 from avi_helpers.cache import cached, events, enabled, cache_dir
@@ -140,3 +142,12 @@ def test_the_runner_reads_notebooks_without_the_slow_iri_checker():
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "refused"
+
+
+def test_the_test_session_reads_notebooks_without_it_too():
+    """``-p avi_helpers.startup`` (pyproject's addopts) runs before nbval imports nbformat."""
+    import sys
+
+    import nbformat  # noqa: F401  (nbval has imported it already)
+
+    assert "rfc3987_syntax" in sys.modules and sys.modules["rfc3987_syntax"] is None

@@ -11,6 +11,8 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 from avi_helpers import reproduce
 from avi_helpers.values import ValueBook, comparison_rows, rel_diff, write_comparison
 
+pytestmark = pytest.mark.notebook_runs          # scheduled first: the longest work
+
 
 def test_value_book_roundtrip(tmp_path):
     vb = ValueBook("99_test")

@@ -1,0 +1,59 @@
+"""Notebook 03 runs to its end away from the paper's configuration: three engine parameter
+sets that are not the paper's, the 3-DOF chain and the plate isolator of ``data/examples``
+(the plate reduced to 30 modes by the loader) and a 2-DOF isolator, with cheap settings.
+Each run must satisfy the error bounds of eqs. (33) and (38) (see ``generality.py`` for what
+every run must pass)."""
+
+import pytest
+
+from avi_helpers.structures import CHAIN_FILE, EXAMPLE_FILE
+from generality import CHEAP_03, model_file_checks, run_notebook, write_two_dof_file
+
+pytestmark = pytest.mark.notebook_runs          # scheduled first: the longest work
+
+
+@pytest.fixture(scope="module")
+def two_dof_file(tmp_path_factory):
+    return write_two_dof_file(tmp_path_factory.mktemp("model"))
+
+
+NB03_ENGINE = {
+    "flex12-order6": dict(n_flex=12, n_reduced=6, n_candidates=8),
+    "soft-mounts": dict(sweep_c=[150.0], damping_factors=[0.5], much_smaller=5.0,
+                        band=[30.0, 600.0]),
+    "order10": dict(n_reduced=10, n_candidates=12, much_smaller=20.0, f_max=2000.0),
+}
+
+
+def _check_03(v):
+    # eq. (38): the modal truncation error below the modal-sum bound; eq. (33) for BT
+    assert 0 < v["err_modal_hinf"] <= v["modal_sum_bound"] * (1 + 1e-8)
+    assert 0 < v["err_bt8_hinf"] <= v["bt_bound"] * (1 + 1e-6)
+    assert v["n_reduced_used"] <= 2 * v["n_states_full"]
+
+
+@pytest.mark.parametrize("params", NB03_ENGINE.values(), ids=NB03_ENGINE.keys())
+def test_03_engine_non_paper_parameters(tmp_path, params):
+    data, v, _ = run_notebook(tmp_path, "03", dict(CHEAP_03, **params))
+    assert v["n_reduced_used"] == params.get("n_reduced", 8)
+    assert v["much_smaller"] == params.get("much_smaller", 10.0)
+    _check_03(v)
+
+
+@pytest.mark.parametrize("which", ["chain3", "isolator2"])
+def test_03_on_small_model_files(tmp_path, which, two_dof_file):
+    path = CHAIN_FILE if which == "chain3" else two_dof_file
+    data, v, text = run_notebook(tmp_path, "03", dict(CHEAP_03, model_path=str(path)))
+    model_file_checks(data)
+    n_dof = 3 if which == "chain3" else 2
+    # the paper's order 8 cannot be kept: clipped, with a note, below the full order
+    assert v["n_reduced_used"] < 2 * n_dof and "not possible" in data["values"]["n_reduced_used"]["note"]
+    assert 0 < v["err_modal_hinf"] <= v["modal_sum_bound"] * (1 + 1e-8)
+
+
+def test_03_on_the_example_plate_file_reduced_by_the_loader(tmp_path):
+    data, v, _ = run_notebook(tmp_path, "03", dict(CHEAP_03, model_path=str(EXAMPLE_FILE), n_modes=30))
+    model_file_checks(data)
+    assert "269 DOFs reduced to 30 modes" in data["values"]["model"]["note"]
+    assert v["n_reduced_used"] == 8                 # the paper's order fits in 60 states
+    _check_03(v)
