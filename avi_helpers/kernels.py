@@ -32,7 +32,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["PRELOAD", "KERNEL_NAME", "SERVER_ENV", "KernelServer", "serve", "connect", "main"]
+__all__ = ["PRELOAD", "KERNEL_NAME", "SERVER_ENV", "SERVER_PID_ENV", "KernelServer", "serve", "connect", "main"]
 
 #: Modules the server imports before it forks kernels: none of them hooks into a running
 #: kernel when imported (``matplotlib_inline``'s backend and ``ipywidgets`` do, so they are
@@ -44,6 +44,9 @@ PRELOAD = ("numpy", "scipy.linalg", "scipy.signal", "scipy.sparse.linalg", "scip
 KERNEL_NAME = "avi-preimported"
 #: Environment variable holding the server's socket path (set in the kernel spec).
 SERVER_ENV = "AVI_REPRO_KERNEL_SERVER"
+#: Environment variable holding the server's process id (set in the kernel spec): a kernel
+#: that starts before the server has finished its imports waits for it while it is alive.
+SERVER_PID_ENV = "AVI_REPRO_KERNEL_SERVER_PID"
 
 _HEADER = struct.Struct(">Q")
 
@@ -90,8 +93,10 @@ def serve(path, preload=PRELOAD):
     if sys.path and sys.path[0] in ("", os.getcwd()):
         del sys.path[0]                      # as ipykernel_launcher does: the kernel adds its own
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    listener.bind(str(path))
+    tmp = f"{path}.{os.getpid()}"
+    listener.bind(tmp)
     listener.listen(64)
+    os.replace(tmp, str(path))               # the socket's path exists once it accepts connections
     signal.signal(signal.SIGTERM, lambda *a: sys.exit(0))
     print("ready", flush=True)
     sel = selectors.DefaultSelector()
@@ -196,9 +201,10 @@ def _child(conn, req, fds):
 class KernelServer:
     """A running kernel server and its kernel spec; a context manager.
 
-    ``with KernelServer() as ks:`` starts the server (about 2 s, once), sets ``JUPYTER_PATH``
-    so that kernel managers find the spec :data:`KERNEL_NAME`, and stops the server and
-    restores the environment on exit. Pass ``kernel_name=ks.kernel_name`` to papermill, or
+    ``with KernelServer() as ks:`` starts the server (its imports take about 1 s, while the
+    caller goes on: a kernel asked for meanwhile waits for it), sets ``JUPYTER_PATH`` so that
+    kernel managers find the spec :data:`KERNEL_NAME`, and stops the server and restores the
+    environment on exit. Pass ``kernel_name=ks.kernel_name`` to papermill, or
     ``--nbval-kernel-name`` to nbval.
     """
 
@@ -221,17 +227,14 @@ class KernelServer:
         return Path(self.dir) / "server.sock"
 
     def start(self):
+        """Start the server process and write the kernel spec; returns at once."""
         self.dir = tempfile.mkdtemp(prefix="avi-kernels-")
         self.proc = subprocess.Popen([sys.executable, "-m", "avi_helpers.kernels", "serve", str(self.socket_path)],
                                      stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True)
-        line = _readline_with_timeout(self.proc.stdout, self.startup_timeout)
-        if line.strip() != "ready":
-            self.stop()
-            raise RuntimeError(f"the kernel server did not start (said {line!r})")
         self.kernelspec_dir()
         self._saved_path = os.environ.get("JUPYTER_PATH")
         os.environ["JUPYTER_PATH"] = os.pathsep.join(p for p in (str(Path(self.dir) / "share"), self._saved_path) if p)
-        KernelServer._running = self
+        self._previous, KernelServer._running = KernelServer._running, self
         return self
 
     def kernelspec_dir(self):
@@ -241,12 +244,21 @@ class KernelServer:
         (spec / "kernel.json").write_text(json.dumps({
             "argv": [sys.executable, "-m", "avi_helpers.kernels", "connect", "-f", "{connection_file}"],
             "display_name": "Python 3 (pre-imported)", "language": "python",
-            "env": {SERVER_ENV: str(self.socket_path)}, "metadata": {"debugger": True}}, indent=1))
+            "env": {SERVER_ENV: str(self.socket_path),
+                    **({SERVER_PID_ENV: str(self.proc.pid)} if self.proc is not None else {})},
+            "metadata": {"debugger": True}}, indent=1))
         return spec
+
+    def wait_ready(self, timeout=None):
+        """Wait until the server accepts connections; RuntimeError if it died or timed out."""
+        line = _readline_with_timeout(self.proc.stdout, self.startup_timeout if timeout is None else timeout)
+        if line.strip() != "ready":
+            raise RuntimeError(f"the kernel server did not start (said {line!r}, exit status {self.proc.poll()})")
+        return self
 
     def stop(self):
         if KernelServer._running is self:
-            KernelServer._running = None
+            KernelServer._running = getattr(self, "_previous", None)
         if self.proc is not None and self.proc.poll() is None:
             self.proc.terminate()
             try:
@@ -289,7 +301,7 @@ def connect(args):
     try:
         if not path:
             raise OSError("no server")
-        sock.connect(path)
+        _connect_waiting(sock, path, os.environ.get(SERVER_PID_ENV))
         _send(sock, {"args": list(args), "env": dict(os.environ), "cwd": os.getcwd()}, fds=(0, 1, 2))
         msg, _ = _recv(sock)
         if msg is None or "pid" not in msg:
@@ -317,6 +329,34 @@ def connect(args):
             return 1
         if "exit" in msg:
             return msg["exit"]
+
+
+def _alive(pid):
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        os.kill(pid, 0)
+    except OSError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True
+
+
+def _connect_waiting(sock, path, server_pid, timeout=60.0):
+    """Connect to ``path``, waiting (up to ``timeout`` s) while the server is still importing."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            sock.connect(path)
+            return
+        except (FileNotFoundError, ConnectionRefusedError):
+            if not server_pid or not _alive(int(server_pid)) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.02)
 
 
 def main(argv=None):

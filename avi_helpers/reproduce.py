@@ -254,9 +254,11 @@ def _execute_here(nb, out, params, cwd, progress, started, t0, kernel_name="pyth
     for attempt in range(KERNEL_START_ATTEMPTS):
         try:
             # the kernel's own log stays at errors: its start-up notice about local TCP
-            # transport is noise in a headless run (notebook output and warnings are unaffected)
+            # transport is noise in a headless run (notebook output and warnings are unaffected);
+            # the executed notebook is written once, at its end or at the failing cell, not
+            # before and after every cell (a notebook with its figures is about 1 MB)
             pm.execute_notebook(str(nb), str(out), parameters=params, kernel_name=kernel_name,
-                                cwd=str(cwd), progress_bar=progress,
+                                cwd=str(cwd), progress_bar=progress, request_save_on_cell_execute=False,
                                 extra_arguments=["--IPKernelApp.log_level=ERROR"])
             err = None
         except pm.PapermillExecutionError as exc:

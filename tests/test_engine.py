@@ -253,3 +253,27 @@ def test_engine_sweeps_are_cached_by_their_inputs(tmp_path, monkeypatch):
     monkeypatch.setenv(cache.ENV_OFF, "1")
     fresh = flex_rigid_sweep(params, [0.0], [150.0], f)
     assert all(np.array_equal(c[o], fresh[o]) for o in ("force", "accel"))
+
+
+def test_fe_convergence_is_cached_by_its_inputs(tmp_path, monkeypatch):
+    """The convergence check is read back when nothing changed (the same numbers and text), is
+    recomputed for another band, and equals the uncached computation."""
+    from avi_helpers import cache
+    from avi_helpers.engine import build_engine_model, load_parameters
+    from avi_helpers.engine.report import fe_convergence
+    from avi_helpers.values import ValueBook
+
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    params = load_parameters()
+    flex = build_engine_model(params, "flexible")
+    cache.clear_events()
+    a = fe_convergence(params, flex, 24, (20.0, 1000.0), ValueBook("t"), n_freq=300)
+    b = fe_convergence(params, flex, 24, (20.0, 1000.0), ValueBook("t"), n_freq=300)
+    c = fe_convergence(params, flex, 24, (30.0, 600.0), ValueBook("t"), n_freq=300)
+    status = [e.status for e in cache.events() if e.name == "fe_convergence"]
+    assert status[0] != "hit" and status[1] == "hit" and status[2] != "hit"
+    assert a.data == b.data and a.items == b.items and a.data != c.data
+    monkeypatch.setenv(cache.ENV_OFF, "1")
+    fresh = fe_convergence(params, flex, 24, (30.0, 600.0), ValueBook("t"), n_freq=300)
+    assert fresh.data == c.data and 0 < fresh["force"] < fresh["accel"]

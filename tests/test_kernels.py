@@ -21,7 +21,7 @@ PROBE = """import os, sys, random, json, matplotlib
 import numpy as np
 print(json.dumps({"backend": matplotlib.get_backend(), "cwd": os.getcwd(), "probe": os.environ.get("AVI_PROBE"),
                   "parent": get_ipython().kernel.parent.parent_handle if hasattr(get_ipython().kernel, "parent") else None,
-                  "path": [p for p in sys.path if p not in ("", os.getcwd())][:3], "pid": os.getpid(),
+                  "path": [p for p in sys.path if p not in ("", os.getcwd())][:3], "pid": os.getpid(), "ppid": os.getppid(),
                   "random": random.random(), "np_random": float(np.random.rand())}))"""
 
 
@@ -53,7 +53,18 @@ def test_a_forked_kernel_sees_what_an_ordinary_one_sees(server, tmp_path, monkey
         assert a[k] == plain[k] == b[k], k
     assert plain["probe"] == "forked-or-not" and plain["cwd"] == str(tmp_path) and plain["parent"] == os.getpid()
     assert a["pid"] != b["pid"]                                   # a process per notebook
+    assert a["ppid"] == b["ppid"] == server.proc.pid != plain["ppid"]   # forked by the server
     assert a["random"] != b["random"] and a["np_random"] != b["np_random"]   # fresh random states
+
+
+def test_a_kernel_asked_for_while_the_server_imports_waits_for_it(tmp_path):
+    outer = KernelServer.running()
+    with KernelServer() as ks:                      # start() returns before the imports are done
+        assert KernelServer.running() is ks
+        out = _probe(tmp_path, KERNEL_NAME, "early")
+        assert out["ppid"] == ks.proc.pid           # forked by it, not an ordinary kernel
+        ks.wait_ready(10)
+    assert KernelServer.running() is outer          # servers nest: the outer one is current again
 
 
 def test_a_killed_client_takes_its_kernel_with_it(server, tmp_path):

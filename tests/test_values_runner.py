@@ -97,6 +97,10 @@ def test_runner_reports_failure_and_writes_the_rest(fake_notebooks, tmp_path):
     assert status["01_good"] is None and status["03_good"] is None
     assert "RuntimeError" in status["02_bad"] and "broken on purpose" in status["02_bad"]
     assert (out / "notebooks" / "03_good.ipynb").exists()
+    # the failed notebook is written as far as it ran, its error in the failing cell
+    bad = nbformat.read(out / "notebooks" / "02_bad.ipynb", as_version=4)
+    errors = [o for c in bad.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
+    assert errors and errors[0].ename == "RuntimeError" and "broken on purpose" in errors[0].evalue
     html = (out / "html" / "01_good.html").read_text()
     import re
     outside = re.findall(r"<(?:script|link)[^>]*(?:src|href)=[\"']\s*(?:https?:)?//[^\"']*", html)

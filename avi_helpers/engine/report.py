@@ -12,6 +12,7 @@ modules below (:mod:`~avi_helpers.engine.classify`, :mod:`~avi_helpers.engine.up
 
 import numpy as np
 
+from ..cache import cached
 from ..paths import paper_number
 from ..plotting import db, freq_grid
 from . import build_engine_model, load_table1, plain
@@ -507,7 +508,38 @@ def fe_convergence(params, flex, n_flex, band, vb, n_freq=3000):
     Data: ``force``, ``accel`` (largest relative errors over ``band``), ``median_accel`` and
     ``median_accel_attachment`` (median acceleration errors of the two variants). Records
     ``conv_force_max_rel_err``, ``conv_accel_max_rel_err`` and ``conv_first_truncated_mode_hz``.
+    The numbers are cached (:mod:`avi_helpers.cache`), keyed by the parameters, ``n_flex``,
+    the band, the grid and ``flex``'s matrices: the complete FE model takes about 2 s.
     """
+    m = flex.system
+    inputs = {"params": params, "n_flex": int(n_flex), "band": [float(b) for b in band], "n_freq": int(n_freq),
+              "flex": [m.M, m.C, m.K, m.q, m.v, float(m.k), float(m.c)]}
+    keys = ("cF", "fcF", "cA", "fcA", "aF", "aA", "faA", "medA", "medA_att", "cA800", "fcA800",
+            "ref_n_dof", "ref_n_states", "f_trunc")
+    r = cached("fe_convergence", inputs, lambda: _convergence_numbers(params, flex, n_flex, band, n_freq),
+               check=lambda r: isinstance(r, dict) and set(r) == set(keys))
+    sec = Section(force=r["cF"], accel=r["cA"], median_accel=r["medA"], median_accel_attachment=r["medA_att"])
+    n_s, n_m = flex.n_states, n_flex
+    sec.text(f"reference: {r['ref_n_dof']} DOFs ({r['ref_n_states']} states)")
+    sec.text(f"{n_s} states, Craig-Bampton {n_m} modes: force {r['cF']:.4f} (at {r['fcF']:.0f} Hz), accel {r['cA']:.3f} "
+             f"(at {r['fcA']:.0f} Hz), median accel {r['medA']:.4f}")
+    sec.text(f"{n_s} states, Craig-Bampton {n_m} modes, acceleration over {band[0]:.0f}-800 Hz only: {r['cA800']:.3f} "
+             f"(at {r['fcA800']:.0f} Hz)")
+    sec.text(f"{n_s} states, {n_m - 1} modes + attachment:  force {r['aF']:.4f}, accel {r['aA']:.3f} (at {r['faA']:.0f} Hz), "
+             f"median accel {r['medA_att']:.4f}")
+    sec.text(f"largest acceleration error at {r['fcA']:.0f} Hz; band edge {band[1]:.0f} Hz; first truncated flexible mode of the "
+             f"free subframe (mode {n_flex + 1}) at {r['f_trunc']:.1f} Hz")
+    vb.add("conv_force_max_rel_err", r["cF"], source="convergence check",
+           note=f"84 vs {r['ref_n_states']} states, {band[0]:.0f}-{band[1]:.0f} Hz")
+    vb.add("conv_accel_max_rel_err", r["cA"], source="convergence check",
+           note=f"at {r['fcA']:.0f} Hz; with a residual attachment mode instead of mode 24: {r['aA']:.3f}")
+    vb.add("conv_first_truncated_mode_hz", r["f_trunc"], unit="Hz", source="convergence check",
+           note="free subframe's first flexible mode not kept")
+    return sec
+
+
+def _convergence_numbers(params, flex, n_flex, band, n_freq):
+    """The numbers of :func:`fe_convergence` (plain floats and ints)."""
     ref = build_engine_model(params, "flexible", n_flex=None, method="exact")
     f_c = freq_grid(band[0], band[1], n_freq)
     Hr_F, Hr_A = frf(ref.system, f_c, "force"), frf(ref.system, f_c, "accel")
@@ -518,23 +550,12 @@ def fe_convergence(params, flex, n_flex, band, vb, n_freq=3000):
     H_A_att = frf(att.system, f_c, "accel")
     aF, _ = max_rel_diff(Hr_F, frf(att.system, f_c, "force"), f_c, band)
     aA, faA = max_rel_diff(Hr_A, H_A_att, f_c, band)
-    medA = np.median(np.abs(H_A - Hr_A) / np.abs(Hr_A))
-    medA_att = np.median(np.abs(H_A_att - Hr_A) / np.abs(Hr_A))
     cA800, fcA800 = max_rel_diff(Hr_A, H_A, f_c, (band[0], 800.0))
-    sec = Section(force=cF, accel=cA, median_accel=medA, median_accel_attachment=medA_att)
-    n_s, n_m = flex.n_states, n_flex
-    sec.text(f"reference: {ref.n_dof} DOFs ({ref.n_states} states)")
-    sec.text(f"{n_s} states, Craig-Bampton {n_m} modes: force {cF:.4f} (at {fcF:.0f} Hz), accel {cA:.3f} (at {fcA:.0f} Hz), "
-             f"median accel {medA:.4f}")
-    sec.text(f"{n_s} states, Craig-Bampton {n_m} modes, acceleration over {band[0]:.0f}-800 Hz only: {cA800:.3f} (at {fcA800:.0f} Hz)")
-    sec.text(f"{n_s} states, {n_m - 1} modes + attachment:  force {aF:.4f}, accel {aA:.3f} (at {faA:.0f} Hz), "
-             f"median accel {medA_att:.4f}")
     f_trunc = ref.basis.omega_flex[n_flex] / (2 * np.pi) if ref.basis.omega_flex.size > n_flex else np.nan
-    sec.text(f"largest acceleration error at {fcA:.0f} Hz; band edge {band[1]:.0f} Hz; first truncated flexible mode of the "
-             f"free subframe (mode {n_flex + 1}) at {f_trunc:.1f} Hz")
-    vb.add("conv_force_max_rel_err", cF, source="convergence check", note=f"84 vs {ref.n_states} states, {band[0]:.0f}-{band[1]:.0f} Hz")
-    vb.add("conv_accel_max_rel_err", cA, source="convergence check",
-           note=f"at {fcA:.0f} Hz; with a residual attachment mode instead of mode 24: {aA:.3f}")
-    vb.add("conv_first_truncated_mode_hz", f_trunc, unit="Hz", source="convergence check",
-           note="free subframe's first flexible mode not kept")
-    return sec
+    out = dict(cF=cF, fcF=fcF, cA=cA, fcA=fcA, aF=aF, aA=aA, faA=faA,
+               medA=np.median(np.abs(H_A - Hr_A) / np.abs(Hr_A)),
+               medA_att=np.median(np.abs(H_A_att - Hr_A) / np.abs(Hr_A)), cA800=cA800, fcA800=fcA800,
+               f_trunc=f_trunc)
+    out = {k: float(v) for k, v in out.items()}
+    out.update(ref_n_dof=int(ref.n_dof), ref_n_states=int(ref.n_states))
+    return out
