@@ -23,7 +23,7 @@ $(STAMP): environment.txt pyproject.toml
 # git stores notebooks stripped of outputs (see .gitattributes), whatever JupyterLab saved.
 git-filter:
 	if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
-	  git config filter.nbstripout.clean "'$(CURDIR)/$(BIN)/nbstripout' --keep-id"; \
+	  git config filter.nbstripout.clean "'$(CURDIR)/$(BIN)/python' -m avi_helpers.nbstrip --keep-id"; \
 	  git config filter.nbstripout.smudge cat; fi
 
 env: $(STAMP)
