@@ -38,10 +38,11 @@ from pathlib import Path
 
 from .cache import ENV_DIR, ENV_OFF
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
-from .startup import skip_iri_checker
+from .startup import one_blas_thread, skip_iri_checker
 from .values import (code_provenance, file_sha256, load_values, now_iso, write_comparison,
                      write_ledger)
 
+one_blas_thread()            # the baseline's BLAS threads for the kernels (see avi_helpers.startup)
 skip_iri_checker()           # papermill validates notebooks without jsonschema's slow IRI checker
 
 __all__ = ["kernel_environment", "parameter_value", "find_notebooks", "parse_value",

@@ -151,3 +151,40 @@ def test_the_test_session_reads_notebooks_without_it_too():
     import nbformat  # noqa: F401  (nbval has imported it already)
 
     assert "rfc3987_syntax" in sys.modules and sys.modules["rfc3987_syntax"] is None
+
+
+@pytest.mark.parametrize("preset", [None, "2"])
+def test_the_runner_gives_its_kernels_one_blas_thread_unless_told_otherwise(preset):
+    """The baseline was recorded with one BLAS thread; a process that imports the runner
+    passes one thread to the kernels it starts when the environment names none, and keeps a
+    number the environment sets."""
+    import os
+    import subprocess
+    import sys
+
+    from avi_helpers.paths import REPO_ROOT
+    from avi_helpers.startup import BLAS_THREAD_VARIABLES
+
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    child = "import os; print(*(os.environ.get(n) for n in %r))" % (BLAS_THREAD_VARIABLES,)
+    code = ("import subprocess, sys, avi_helpers.reproduce\n"
+            "print(subprocess.run([sys.executable, '-c', %r], capture_output=True, text=True)"
+            ".stdout.strip())\n" % child)
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, env=env,
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    expected = ["1"] * len(BLAS_THREAD_VARIABLES)
+    if preset is not None:
+        expected[0] = preset
+    assert out.stdout.split() == expected
+
+
+def test_the_test_session_runs_on_one_blas_thread():
+    """``-p avi_helpers.startup`` sets the baseline's BLAS threads before numpy is imported,
+    so ``pytest`` called directly checks the baseline under the same conditions as ``make test``
+    (unless the environment names another number)."""
+    import os
+
+    assert all(os.environ.get(name) for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"))
