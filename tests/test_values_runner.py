@@ -230,10 +230,17 @@ def test_parallel_run_matches_serial(fake_notebooks, tmp_path):
 
 
 def test_interactive_output_folder(monkeypatch, tmp_path):
-    from avi_helpers.paths import RESULTS_DIR, output_dirs
+    from avi_helpers import paths
+    from avi_helpers.paths import output_dirs
 
+    # a repository of its own, so that the test creates no folder in the checkout
+    repo = tmp_path / "repo"
+    monkeypatch.setattr(paths, "REPO_ROOT", repo)
+    monkeypatch.setattr(paths, "RESULTS_DIR", repo / "results")
     monkeypatch.setenv("AVI_REPRO_INTERACTIVE_OUTPUT", str(tmp_path / "lab"))
     assert output_dirs("results")[0] == tmp_path / "lab" and output_dirs()[0] == tmp_path / "lab"
     assert output_dirs(tmp_path / "mine")[0] == tmp_path / "mine"
     monkeypatch.delenv("AVI_REPRO_INTERACTIVE_OUTPUT")
-    assert output_dirs("results")[0] == RESULTS_DIR
+    assert output_dirs("results")[0] == repo / "results" and output_dirs()[0] == repo / "results"
+    assert output_dirs("elsewhere")[0] == repo / "elsewhere"          # relative: from the repository root
+    assert (repo / "results" / "figures").is_dir() and (repo / "results" / "values").is_dir()
