@@ -9,8 +9,9 @@ sweep with its selection rule.
   :func:`~avi_helpers.weights.elliptic_weights`): weights, generalized plant, verified gamma
   iteration, reduced controller verified on the same plant, as one :class:`Design`;
 * :func:`with_without_v`: the design with the ``V`` of eq. (42) and with ``V = 1``;
-* :func:`weight_sweep`: the sweep over two weight gains and the selection of
-  ``data/design_spec.json``.
+* :func:`weight_sweep`: the sweep over two gains of the shelf weights and the selection rule
+  of ``data/design_spec.json`` (not used by the notebooks, whose design procedure is
+  :func:`avi_helpers.workflow.paper_design`; there for a loop of one's own).
 
 The pieces live below this module: the weights in :mod:`avi_helpers.weights`, the generalized
 plant and the gamma iteration in :mod:`avi_helpers.synthesis`, controller reduction and the

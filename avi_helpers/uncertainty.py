@@ -25,9 +25,11 @@ For each plant ``G0`` (the total-force output of eq. (8), 84 states) and each co
   mechanical model (one complex ``n x n`` solve per frequency, eq. (8)): the worst in-band
   ``|S0|`` and the peak of ``|S0|``.
 
-The last section applies the design procedure of ``data/design_spec.json`` (weight sweep and
-selection rule of Sec. 4.1, :func:`design_procedure`) to any loop, which the acceleration
-feedback study needs, with :func:`scaled` and :func:`balanced_model` to prepare its plants.
+The last section applies the shelf-weight sweep of ``data/design_spec.json`` and its
+selection rule (:func:`design_procedure`) to any loop, with :func:`scaled` and
+:func:`balanced_model` to prepare its plants. The notebooks' own design procedure is
+:func:`avi_helpers.workflow.paper_design` (elliptic band edges, the bounded search of
+:mod:`avi_helpers.search`); the shelf sweep is there for a loop of one's own.
 """
 
 from dataclasses import dataclass, field

@@ -338,3 +338,57 @@ def test_check_assumptions_same_verdict_under_state_scaling():
         Ts = Tsc[:n, :n]
         d.check_assumptions(control.ss(np.linalg.solve(Ts, A) @ Ts, np.linalg.solve(Ts, B), C @ Ts, D),
                             nw=1, nu=1, nz=2, ny=1)
+
+
+def test_weight_sweep_and_its_selection_rule(G):
+    """``weight_sweep`` on a two-point sweep: one verified design per point, rows whose metrics
+    equal an independent evaluation of each design's loop, and the choice of the rule of
+    ``data/design_spec.json`` (meet the band bound, then the smallest low-frequency |S F|);
+    ``uncertainty.design_procedure`` is the same sweep, and with ``v=False`` designs with V = 1."""
+    import copy
+
+    from avi_helpers import robustness as rob
+    from avi_helpers import uncertainty as unc
+    from avi_helpers import workflow as wf
+
+    spec_all = copy.deepcopy(wf.load_design_spec())
+    spec_all["sweep"] = {"W1.g_band": [10.0, 40.0], "W2.g_low": [0.3]}
+    spec = dict(spec_all["spec_40"], outband_hz=spec_all["evaluation"]["outband_hz"])
+    f = np.geomspace(1.0, 2000.0, 800)
+    sw = d.weight_sweep(G, spec_all, f, controller_order=None)
+    assert [(r["g_band"], r["g_low"]) for r in sw["rows"]] == [(10.0, 0.3), (40.0, 0.3)]
+    for r in sw["rows"]:
+        dz = sw["designs"][(r["g_band"], r["g_low"])]
+        assert dz.params["W1"]["g_band"] == r["g_band"] and dz.params["W2"]["g_low"] == r["g_low"]
+        assert r["gamma"] == dz.result.gamma and rob.is_closed_loop_stable(G, dz.F) == r["stable"]
+        again = rob.spec_metrics(G, dz.F, f, spec)
+        assert again["s_band_max_db"] == pytest.approx(r["s_band_max_db"], abs=1e-9)
+        assert again["sf_low_max_db"] == pytest.approx(r["sf_low_max_db"], abs=1e-9)
+    ok = [r for r in sw["rows"] if r["stable"]]
+    meets = [r for r in ok if r["s_band_max_db"] <= spec["s_band_db"]]
+    assert ok and sw["meets_band"] == bool(meets)
+    expected = (min(meets, key=lambda r: r["sf_low_max_db"]) if meets
+                else min(ok, key=lambda r: r["s_band_max_db"]))
+    assert sw["chosen"] is expected
+    assert sw["design"] is sw["designs"][(expected["g_band"], expected["g_low"])]
+    # the larger band gain asks for more attenuation in the band, and gets it
+    assert sw["rows"][1]["s_band_max_db"] < sw["rows"][0]["s_band_max_db"]
+
+    same = unc.design_procedure(G, spec_all, f, controller_order=None)
+    assert same["chosen"]["gamma"] == sw["chosen"]["gamma"] and not np.isscalar(same["design"].V)
+    no_v = unc.design_procedure(G, spec_all, f, controller_order=None, v=False)
+    assert no_v["design"].params["V"] is None and np.isscalar(no_v["design"].V) and no_v["design"].V == 1.0
+    assert len(no_v["rows"]) == 2
+
+
+def test_weight_sweep_refuses_to_choose_when_no_point_stabilises(G):
+    """When no point of the sweep gives a controller that stabilises G (here: reduced to 2
+    states) the sweep says so instead of choosing one."""
+    import copy
+
+    from avi_helpers import workflow as wf
+
+    spec_all = copy.deepcopy(wf.load_design_spec())
+    spec_all["sweep"] = {"W1.g_band": [40.0], "W2.g_low": [3.0]}
+    with pytest.raises(RuntimeError, match="no swept design stabilises"):
+        d.weight_sweep(G, spec_all, np.geomspace(1.0, 2000.0, 400), controller_order=2)
