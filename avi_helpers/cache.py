@@ -4,7 +4,10 @@ An entry is found by its *key*: the SHA-256 of everything that determines the pr
 is the product's name, the inputs the caller names (parameters, arrays, state-space models,
 data files by their bytes), the bytes of every source file of the ``avi_helpers`` package
 and the versions of Python and the numerical libraries. Change any of them and the key
-changes, so a stale entry is never found; it is simply not used again.
+changes, so a stale entry is never found. Each entry's header names the source and library
+versions that wrote it (:func:`environment_fingerprint`), and :func:`prune` removes the
+entries of a folder written by other versions, which the headless runner does at the end of
+every run (such entries would be found again only if that version of the code came back).
 
 What is read back is verified before it is returned: the entry's header must name the same
 key, and the SHA-256 of its payload must match the one written beside it. An entry that fails
@@ -43,8 +46,8 @@ import time
 from pathlib import Path
 
 __all__ = ["ENV_DIR", "ENV_OFF", "PACKAGE_DIR", "enabled", "cache_dir", "fingerprint",
-           "source_fingerprint", "entry_key", "cached", "events", "clear_events",
-           "CacheEvent", "dumps", "loads"]
+           "source_fingerprint", "environment_fingerprint", "entry_key", "cached", "prune",
+           "events", "clear_events", "CacheEvent", "dumps", "loads"]
 
 #: Environment variable naming the cache folder.
 ENV_DIR = "AVI_REPRO_CACHE_DIR"
@@ -225,6 +228,12 @@ def _library_versions():
     return out
 
 
+def environment_fingerprint():
+    """The part of every key that is not the product's own: the package's source and the
+    library versions (written in each entry's header, read by :func:`prune`)."""
+    return fingerprint({"source": source_fingerprint(PACKAGE_DIR), "libraries": _library_versions()})
+
+
 def entry_key(name, inputs):
     """The key of the entry ``name`` for ``inputs``: the fingerprint of the name, the
     inputs, the package's source and the library versions."""
@@ -312,6 +321,7 @@ def _read(path, key):
 def _write(path, name, key, payload):
     header = json.dumps({"format": _FORMAT, "name": name, "key": key, "size": len(payload),
                          "sha256": hashlib.sha256(payload).hexdigest(),
+                         "environment": environment_fingerprint(),
                          "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode()
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
@@ -418,3 +428,38 @@ def _compute(name, key, compute, check, path, t0, reason):
     _write(path, name, key, payload)
     _EVENTS.append(CacheEvent(name, key, status, time.perf_counter() - t0, reason))
     return out
+
+
+def prune(directory=None):
+    """Remove the entries of ``directory`` (default :func:`cache_dir`) that were written by
+    another version of the package's source or of the libraries, or whose header cannot be
+    read, with their lock files. Entries of the current version are kept. Removing an entry
+    is always safe: a process that wants it computes it again.
+
+    Returns
+    -------
+    (int, int)
+        The number of entries removed and their size in bytes.
+    """
+    folder = Path(directory if directory is not None else cache_dir())
+    if not folder.is_dir():
+        return 0, 0
+    current = environment_fingerprint()
+    removed, size = 0, 0
+    for path in sorted(folder.glob("*.pkl")):
+        try:
+            with open(path, "rb") as fh:
+                header = json.loads(fh.readline())
+            keep = isinstance(header, dict) and header.get("environment") == current
+        except (OSError, ValueError):
+            keep = False
+        if keep:
+            continue
+        try:
+            n = path.stat().st_size
+            path.unlink()
+        except FileNotFoundError:          # removed meanwhile by another run
+            continue
+        path.with_name(path.name + ".lock").unlink(missing_ok=True)
+        removed, size = removed + 1, size + n
+    return removed, size

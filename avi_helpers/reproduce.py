@@ -37,6 +37,7 @@ import uuid
 from pathlib import Path
 
 from .cache import ENV_DIR, ENV_OFF
+from .cache import prune as prune_cache
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
 from .startup import one_blas_thread, skip_iri_checker
 from .values import (code_provenance, file_sha256, load_values, now_iso, write_comparison,
@@ -396,6 +397,11 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             if html:
                 _export_html(out, root / "html" / f"{nb.stem}.html")
     cache_state = env[ENV_DIR] if use_cache else "off"
+    if use_cache:
+        n_stale, stale_bytes = prune_cache(env[ENV_DIR])
+        if n_stale:
+            log(f"== cache: removed {n_stale} entries written by another version of the code "
+                f"({stale_bytes / 2**20:.1f} MB)")
     (root / "run.json").write_text(json.dumps({"run_id": run_id, "cache": cache_state, "kernels": kernels,
                                                "notebooks": manifest},
                                               indent=1, default=str) + "\n")

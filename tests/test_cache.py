@@ -87,6 +87,31 @@ def test_changed_source_file_is_a_new_key(tmp_path, monkeypatch):
     assert cache.entry_key("thing", {"p": 1}) not in (k0, k1)
 
 
+def test_prune_removes_the_entries_of_other_code_versions(tmp_path, counter, monkeypatch):
+    """Entries written by another version of the package's source are removed with their lock
+    files, as are entries whose header cannot be read; the current version's entries stay and
+    are still found."""
+    calls, compute = counter
+    pkg = tmp_path / "pkg"
+    shutil.copytree(cache.PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(cache, "PACKAGE_DIR", pkg)
+    d = tmp_path / "c"
+    cache.cached("thing", {"p": 1}, compute(1.0), directory=d)
+    cache.cached("other", {"p": 2}, compute(2.0), directory=d)
+    old = sorted(d.glob("*.pkl"))
+    (pkg / "engine" / "assembly.py").write_text((pkg / "engine" / "assembly.py").read_text() + "\n# changed\n")
+    cache.cached("thing", {"p": 1}, compute(1.0), directory=d)        # the new version's entry
+    assert len(calls) == 3 and len(list(d.glob("*.pkl"))) == 3
+    (d / "junk-0123.pkl").write_bytes(b"not a header\n")
+    size = sum(p.stat().st_size for p in old) + len(b"not a header\n")
+    assert cache.prune(d) == (3, size)
+    (kept,) = d.glob("*.pkl")
+    assert kept not in old and sorted(q.name for q in d.iterdir()) == [kept.name, kept.name + ".lock"]
+    cache.cached("thing", {"p": 1}, compute(1.0), directory=d)
+    assert len(calls) == 3 and cache.events()[-1].status == "hit"
+    assert cache.prune(d) == (0, 0) and cache.prune(tmp_path / "none") == (0, 0)
+
+
 @pytest.mark.parametrize("damage", ["payload", "truncate", "header", "foreign"])
 def test_corrupt_or_foreign_entry_is_recomputed(tmp_path, counter, damage):
     calls, compute = counter

@@ -54,6 +54,14 @@ def test_runs_share_the_cache_of_their_output_folder(cache_notebook, tmp_path):
     assert (changed["status"], changed["computed"], changed["value"]) == ("miss", 1, 5.0)
     assert len(list((out / "cache").glob("runner_test-*.pkl"))) == 2
     assert json.loads((out / "run.json").read_text())["cache"] == str(out / "cache")
+    # an entry another version of the code wrote is removed at the end of the next run
+    stale = out / "cache" / "runner_test-00000000.pkl"
+    stale.write_bytes(b'{"format": 1, "environment": "another version"}\n' + b"0" * 100)
+    logs = []
+    reproduce.run(params={"x": 2.5}, output_dir=out, notebooks_dir=cache_notebook, html=False,
+                  progress=False, log=logs.append)
+    assert not stale.exists() and len(list((out / "cache").glob("runner_test-*.pkl"))) == 2
+    assert any("removed 1 entries written by another version" in ln for ln in logs)
 
 
 def test_no_cache_computes_and_writes_nothing(cache_notebook, tmp_path):
