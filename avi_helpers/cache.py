@@ -234,15 +234,15 @@ def environment_fingerprint():
     return fingerprint({"source": source_fingerprint(PACKAGE_DIR), "libraries": _library_versions()})
 
 
-def entry_key(name, inputs):
+def entry_key(name, inputs, environment=None):
     """The key of the entry ``name`` for ``inputs``: the fingerprint of the name, the
-    inputs, the package's source and the library versions."""
+    inputs and :func:`environment_fingerprint` (the package's source and the library
+    versions; pass it as ``environment`` when it is known already)."""
     if not isinstance(name, str) or not _NAME.match(name):
         raise ValueError(f"a cache entry name is 1-64 letters, digits, '_', '.' or '-', "
                          f"got {name!r}")
-    return fingerprint({"format": _FORMAT, "name": name, "inputs": inputs,
-                        "source": source_fingerprint(PACKAGE_DIR),
-                        "libraries": _library_versions()})
+    env = environment_fingerprint() if environment is None else environment
+    return fingerprint({"format": _FORMAT, "name": name, "inputs": inputs, "environment": env})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -318,10 +318,10 @@ def _read(path, key):
     return loads(payload)
 
 
-def _write(path, name, key, payload):
+def _write(path, name, key, payload, environment):
     header = json.dumps({"format": _FORMAT, "name": name, "key": key, "size": len(payload),
                          "sha256": hashlib.sha256(payload).hexdigest(),
-                         "environment": environment_fingerprint(),
+                         "environment": environment,
                          "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode()
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
@@ -369,7 +369,8 @@ def cached(name, inputs, compute, check=None, directory=None):
         out = compute()
         _EVENTS.append(CacheEvent(name, "", "off", time.perf_counter() - t0))
         return out
-    key = entry_key(name, inputs)
+    environment = environment_fingerprint()
+    key = entry_key(name, inputs, environment)
     path = Path(directory if directory is not None else cache_dir()) / f"{name}-{key[:40]}.pkl"
     out, reason = _load(path, key, check)
     if reason is None:
@@ -382,7 +383,7 @@ def cached(name, inputs, compute, check=None, directory=None):
         if again is None:
             _EVENTS.append(CacheEvent(name, key, "hit", time.perf_counter() - t0))
             return out
-        return _compute(name, key, compute, check, path, t0, reason or again)
+        return _compute(name, key, environment, compute, check, path, t0, reason or again)
 
 
 def _load(path, key, check):
@@ -416,7 +417,7 @@ def _entry_lock(path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _compute(name, key, compute, check, path, t0, reason):
+def _compute(name, key, environment, compute, check, path, t0, reason):
     status = "recomputed" if reason else "miss"
     out = compute()
     if check is not None and check(out) is False:
@@ -425,7 +426,7 @@ def _compute(name, key, compute, check, path, t0, reason):
         payload = dumps(out)
     except (pickle.PicklingError, TypeError, AttributeError) as err:
         raise TypeError(f"the product {name!r} cannot be cached: {err}") from err
-    _write(path, name, key, payload)
+    _write(path, name, key, payload, environment)
     _EVENTS.append(CacheEvent(name, key, status, time.perf_counter() - t0, reason))
     return out
 
