@@ -194,5 +194,12 @@ def test_the_test_session_runs_on_one_blas_thread():
     so ``pytest`` called directly checks the baseline under the same conditions as ``make test``
     (unless the environment names another number)."""
     import os
+    import tomllib
 
+    from avi_helpers.paths import REPO_ROOT
+
+    # make exports the variables itself, so in make test the check that counts is that pytest
+    # loads the start-up module first (without make it is what sets them)
+    addopts = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["addopts"]
+    assert "-p avi_helpers.startup" in addopts
     assert all(os.environ.get(name) for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"))
