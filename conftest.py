@@ -26,6 +26,10 @@ computed once, by whichever gets to it first), and computes everything else agai
 
 Order: the tests that read the default run after the others (so that it has finished by
 then), nbval's notebook cells last.
+
+Worker processes: the test processes keep both cores busy already, so the notebooks' loops
+over independent items run in their own process (``AVI_REPRO_WORKERS=1``, unless the
+environment sets it); the tests of :mod:`avi_helpers.parallel` ask for workers themselves.
 """
 
 import contextlib
@@ -38,9 +42,14 @@ from avi_helpers import reproduce
 from avi_helpers.baseline import run_differences
 from avi_helpers.cache import ENV_DIR, ENV_OFF
 from avi_helpers.kernels import KernelServer
+from avi_helpers.parallel import WORKERS_ENV
 from avi_helpers.paths import INTERACTIVE_ENV
 from avi_helpers.progress import PROGRESS_ENV
 from avi_helpers.values import load_values
+
+
+def pytest_configure(config):
+    os.environ.setdefault(WORKERS_ENV, "1")
 
 
 class ValuesAgreeItem(pytest.Item):

@@ -37,6 +37,7 @@ import uuid
 from pathlib import Path
 
 from .cache import ENV_DIR, ENV_OFF
+from .parallel import WORKERS_ENV, default_workers
 from .cache import prune as prune_cache
 from .paths import NOTEBOOKS_DIR, RESULTS_DIR, REPO_ROOT, output_dirs
 from .startup import one_blas_thread, skip_iri_checker
@@ -213,6 +214,15 @@ def kernel_environment(env):
                 os.environ[k] = v
 
 
+def _worker_environment(jobs, n_notebooks):
+    """What the kernels see of :mod:`avi_helpers.parallel`: the cores shared among the notebooks
+    that run at once (``AVI_REPRO_WORKERS``), unless the caller's environment sets it."""
+    if os.environ.get(WORKERS_ENV, "").strip():
+        default_workers()                  # a bad value is refused here, not in a notebook
+        return {}
+    return {WORKERS_ENV: str(max(1, default_workers() // max(1, min(jobs, n_notebooks))))}
+
+
 def _cache_environment(root, use_cache):
     """What the kernels see of the cache: its folder under the output folder, or the off switch."""
     return {ENV_DIR: str(Path(root) / "cache"), ENV_OFF: None if use_cache else "1"}
@@ -309,9 +319,12 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
     jobs : int
         Notebooks executed at once, each in its own kernel (the notebooks are independent).
         With more than one, progress bars are off, the notebooks start longest first (by the
-        times of the previous run into the same folder, else highest number first) and each
-        notebook's report is printed in notebook order once it has finished; outputs are the
-        same as with ``jobs=1``.
+        times of the previous run into the same folder, else the highest-numbered first and
+        the others in order) and each notebook's report is printed in notebook order once it
+        has finished; outputs are the same as with ``jobs=1``. The cores are shared among the
+        notebooks that run at once: each kernel's loops over independent items
+        (:mod:`avi_helpers.parallel`) get ``cores // jobs`` processes, unless
+        ``AVI_REPRO_WORKERS`` is set.
     use_cache : bool
         Let the notebooks share expensive products through the cache in
         ``<output folder>/cache`` (:mod:`avi_helpers.cache`); False computes everything
@@ -346,7 +359,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             shutil.move(str(values_file), values_dir / "previous" / values_file.name)
     tasks = {nb: (nb, root / "notebooks" / nb.name, dict(per_nb[nb], output_dir=str(root)),
                   Path(notebooks_dir)) for nb in notebooks}
-    env = _cache_environment(root, use_cache)
+    env = dict(_cache_environment(root, use_cache), **_worker_environment(jobs, len(notebooks)))
     results = {}
     with _kernel_name(kernels) as kernel_name:
         if jobs == 1 or len(notebooks) == 1:
@@ -361,7 +374,7 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
             log(f"== {len(notebooks)} notebooks, {min(jobs, len(notebooks))} at a time")
             with cf.ProcessPoolExecutor(max_workers=min(jobs, len(notebooks)),
                                         mp_context=mp.get_context("spawn")) as pool:
-                # longest first (by the previous run's times, else the later notebooks first),
+                # longest first (by the previous run's times, else the last notebook first),
                 # so that the longest notebook does not start last
                 futures = {nb: pool.submit(_execute, *tasks[nb], False, env, kernel_name)
                            for nb in _longest_first(notebooks, previous)}
@@ -429,10 +442,18 @@ def _previous_seconds(run_json):
 
 
 def _longest_first(notebooks, seconds):
-    """The notebooks in the order to start them: known times longest first, then the ones
-    with no time, highest number first."""
+    """The notebooks in the order to start them: known times longest first; then, of the ones
+    with no time, the highest-numbered first (a later notebook builds on the earlier ones and
+    is usually the longest) and the others in notebook order.
+
+    Notebook order for the rest matters in a run from an empty cache: two notebooks that need
+    the same product (04 and 05 both the paper's design) started together make one of them
+    wait for the other's computation, with its worker idle; started in order, the later one
+    finds the product in the cache.
+    """
     known = sorted((nb for nb in notebooks if nb.stem in seconds), key=lambda nb: -seconds[nb.stem])
-    return known + sorted((nb for nb in notebooks if nb.stem not in seconds), reverse=True)
+    unknown = sorted(nb for nb in notebooks if nb.stem not in seconds)
+    return known + unknown[-1:] + unknown[:-1]
 
 
 def _report(result, log):

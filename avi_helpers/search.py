@@ -22,6 +22,7 @@ import numpy as np
 
 from . import design as dsn
 from . import robustness as rob
+from .parallel import check_workers, parallel_map
 from .progress import progress
 
 __all__ = ["spec40_met", "controller_order_search", "spec40_search", "sensor_search",
@@ -54,7 +55,7 @@ def scope_text(scope):
     return "; ".join(f"{k}: {v}" for k, v in scope.items())
 
 
-def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders):
+def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders, workers=None):
     """Reduce the controller ``F`` to each of ``orders`` and judge it against eq. (40).
 
     Parameters
@@ -71,6 +72,9 @@ def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders):
     orders : iterable of int
         Controller orders tried; orders not below the minimal order of ``F`` are dropped and
         the full controller is always evaluated as its own row.
+    workers : int, optional
+        Processes that share the orders (:func:`avi_helpers.parallel.parallel_map`; default
+        all cores, or ``AVI_REPRO_WORKERS``). The rows do not depend on it.
 
     Returns
     -------
@@ -85,8 +89,8 @@ def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders):
     w = 2 * np.pi * np.asarray(f_hz, dtype=float)
     gd, gf = dsn.freqresp(G_design, w), dsn.freqresp(G_full, w)
     tried = sorted({int(o) for o in orders if 0 < int(o) < n_full})
-    rows = []
-    for o in tried + [n_full]:
+
+    def one(o):
         if o == n_full:
             Fo, err = F, None
         else:
@@ -95,14 +99,15 @@ def controller_order_search(F, P, G_design, G_full, f_hz, spec, orders):
             except (ValueError, RuntimeError) as e:
                 Fo, err = None, str(e)
         if Fo is None:
-            rows.append(dict(order=o, stable_design=False, stable_full=False, design=None,
-                             full=None, met_design=False, met_full=False, error=err))
-            continue
+            return dict(order=o, stable_design=False, stable_full=False, design=None,
+                        full=None, met_design=False, met_full=False, error=err)
         md = rob.spec_metrics(G_design, Fo, f_hz, spec, g_resp=gd)
         mf = rob.spec_metrics(G_full, Fo, f_hz, spec, g_resp=gf)
-        rows.append(dict(order=o, stable_design=md["stable"], stable_full=mf["stable"],
-                         design=md, full=mf, met_design=all(spec40_met(md, spec)),
-                         met_full=all(spec40_met(mf, spec)), F=Fo))
+        return dict(order=o, stable_design=md["stable"], stable_full=mf["stable"],
+                    design=md, full=mf, met_design=all(spec40_met(md, spec)),
+                    met_full=all(spec40_met(mf, spec)), F=Fo)
+
+    rows = parallel_map(one, tried + [n_full], workers=workers, desc="controller orders", unit="order")
     ok = [r for r in rows if r["met_full"]]
     return dict(rows=rows, lowest=min(ok, key=lambda r: r["order"]) if ok else None,
                 orders=tried + [n_full])
@@ -171,7 +176,7 @@ def _spec40_search(G, G_full, params, weight_orders, controller_orders, f_hz, sp
     return dict(runs=runs, best=best, scope=scope)
 
 
-def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, use_cache=True):
+def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, use_cache=True, workers=None):
     """The same design effort for several loops.
 
     Parameters
@@ -185,6 +190,9 @@ def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, use_cache=True)
     use_cache : bool
         Take the result from the cache (:func:`avi_helpers.cache.cached`) when the same
         search was run before with the same source (off with ``AVI_REPRO_NO_CACHE=1``).
+    workers : int, optional
+        Processes that share the designs (:func:`avi_helpers.parallel.parallel_map`; default
+        all cores, or ``AVI_REPRO_WORKERS``). The results do not depend on it.
 
     Returns
     -------
@@ -194,7 +202,8 @@ def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, use_cache=True)
         ``best`` (sensor -> the stable row with the lowest worst in-band ``|S0|``),
         ``scope`` (dict).
     """
-    run = lambda: _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw)
+    check_workers(workers)
+    run = lambda: _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, workers)
     if not use_cache:
         return run()
     inputs = {"cases": [{k: c[k] for k in ("sensor", "kind", "G", "G_full")} for c in cases],
@@ -206,32 +215,34 @@ def sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, use_cache=True)
                    lambda r: [(x["sensor"], x["kind"], x["order"], x["roll"]) for x in r["rows"]] == expect)
 
 
-def _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw):
-    rows = []
+def _sensor_search(cases, params, rolloffs, f_hz, spec, synth_kw, workers=None):
     w = 2 * np.pi * np.asarray(f_hz, dtype=float)
-    full_resp = {}
-    for c in progress(cases, desc="sensor search", unit="loop"):
-        gd = dsn.freqresp(c["G"], w)
-        key = id(c["G_full"])
-        if key not in full_resp:
-            full_resp[key] = dsn.freqresp(c["G_full"], w)
-        for gain, fr in rolloffs[c["sensor"]]:
-            p = copy.deepcopy(params)
-            p["W2_roll_gain"], p["W2_roll_hz"] = float(gain), fr
-            row = dict(sensor=c["sensor"], kind=c["kind"], order=c["G"].nstates,
-                       roll=(float(gain), fr))
-            try:
-                dz = dsn.elliptic_design(c["G"], p, **synth_kw)
-            except (ValueError, RuntimeError) as e:
-                rows.append(dict(row, error=str(e), stable_full=False))
-                continue
-            Fa = dz.result.F
-            cl = rob.closed_loop(c["G_full"], Fa)
-            row.update(gamma=dz.result.gamma, controller_order=Fa.nstates,
-                       stable_full=cl.stable, max_real_full=float(cl.poles.real.max()),
-                       design=rob.spec_metrics(c["G"], Fa, f_hz, spec, g_resp=gd),
-                       full=rob.spec_metrics(c["G_full"], Fa, f_hz, spec, g_resp=full_resp[key]), F=Fa)
-            rows.append(row)
+    design_resp, full_resp = [], {}
+    for c in cases:
+        design_resp.append(dsn.freqresp(c["G"], w))
+        if id(c["G_full"]) not in full_resp:
+            full_resp[id(c["G_full"])] = dsn.freqresp(c["G_full"], w)
+    tasks = [(k, float(gain), fr) for k, c in enumerate(cases) for gain, fr in rolloffs[c["sensor"]]]
+
+    def one(task):
+        k, gain, fr = task
+        c = cases[k]
+        p = copy.deepcopy(params)
+        p["W2_roll_gain"], p["W2_roll_hz"] = gain, fr
+        row = dict(sensor=c["sensor"], kind=c["kind"], order=c["G"].nstates, roll=(gain, fr))
+        try:
+            dz = dsn.elliptic_design(c["G"], p, **synth_kw)
+        except (ValueError, RuntimeError) as e:
+            return dict(row, error=str(e), stable_full=False)
+        Fa = dz.result.F
+        cl = rob.closed_loop(c["G_full"], Fa)
+        return dict(row, gamma=dz.result.gamma, controller_order=Fa.nstates,
+                    stable_full=cl.stable, max_real_full=float(cl.poles.real.max()),
+                    design=rob.spec_metrics(c["G"], Fa, f_hz, spec, g_resp=design_resp[k]),
+                    full=rob.spec_metrics(c["G_full"], Fa, f_hz, spec, g_resp=full_resp[id(c["G_full"])]),
+                    F=Fa)
+
+    rows = parallel_map(one, tasks, workers=workers, desc="sensor search", unit="design")
     best = {}
     for s in {c["sensor"] for c in cases}:
         ok = [r for r in rows if r["sensor"] == s and r["stable_full"]]

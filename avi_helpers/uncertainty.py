@@ -43,7 +43,7 @@ from .engine import build_engine_model, load_parameters, plain
 from .engine.assembly import assemble, linearise, solve_equilibrium
 from .engine.bushings import make_bushing
 from .modal import MechanicalSystem
-from .progress import progress
+from .parallel import check_workers, parallel_map
 from .realization import first_order_ss, frequency_response
 
 __all__ = ["ParameterSpec", "bushing_parameters", "sample_factors", "ParametricFamily",
@@ -376,7 +376,7 @@ def _plant_frf(plant, w, system, rtol=1e-5):
 
 def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 200.0),
                 n_band=200, wide_hz=(1.0, 1000.0), n_wide=400, factors=None, exact=False,
-                use_cache=True):
+                use_cache=True, workers=None):
     """Monte Carlo over the mount and bushing stiffness and damping.
 
     Parameters
@@ -404,6 +404,9 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
         study (family, controllers, factors, grids) was computed before with the same
         source; ``extra["cache"]`` says whether it was (``"hit"``). Off with
         ``AVI_REPRO_NO_CACHE=1``.
+    workers : int, optional
+        Processes that share the plants (:func:`avi_helpers.parallel.parallel_map`; default
+        all cores, or ``AVI_REPRO_WORKERS``). The numbers do not depend on it.
 
     Returns
     -------
@@ -422,6 +425,7 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
     for nm, k in (("n_band", n_band), ("n_wide", n_wide)):
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
             raise ValueError(f"{nm} must be an integer >= 2, got {k!r}")
+    check_workers(workers)
     if factors is None:
         factors = sample_factors(n, family.n_params, spread, seed)
     else:
@@ -434,7 +438,7 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
               "wide_hz": (wlo, whi), "n_wide": int(n_wide), "exact": bool(exact),
               "seed": seed, "spread": float(spread)}
     run = lambda: _monte_carlo(family, controllers, names, factors, (lo, hi), int(n_band),
-                               (wlo, whi), int(n_wide), exact, seed, spread)
+                               (wlo, whi), int(n_wide), exact, seed, spread, workers)
     if not use_cache:
         return run()
     from .cache import cached, events
@@ -452,7 +456,7 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
 
 
 def _monte_carlo(family, controllers, names, factors, band_hz, n_band, wide_hz, n_wide, exact,
-                 seed, spread):
+                 seed, spread, workers=None):
     """The loop of :func:`monte_carlo` (arguments checked there)."""
     f_band = np.geomspace(*band_hz, n_band)
     f_wide = np.geomspace(*wide_hz, n_wide)
@@ -467,9 +471,11 @@ def _monte_carlo(family, controllers, names, factors, band_hz, n_band, wide_hz, 
     maxre, mind, sb, sp = (np.full((N, nc), np.nan) for _ in range(4))
     ol = np.full(N, np.nan)
     t0 = time.perf_counter()
-    for i in progress(range(N), desc="Monte Carlo", unit="plant"):
-        sysi = family.rebuild_exact(factors[i]) if exact else family.rebuild(factors[i])
-        res, ol[i] = _evaluate(sysi, ctrls, w_band, w_wide)
+
+    rebuild = family.rebuild_exact if exact else family.rebuild
+    results = parallel_map(lambda i: _evaluate(rebuild(factors[i]), ctrls, w_band, w_wide), range(N),
+                           workers=workers, desc="Monte Carlo", unit="plant")
+    for i, (res, ol[i]) in enumerate(results):
         for j, (st, mr, md, b, p) in enumerate(res):
             stable[i, j], maxre[i, j], mind[i, j], sb[i, j], sp[i, j] = st, mr, md, b, p
     return MonteCarloResult(factors=factors, parameters=list(family.parameters),

@@ -16,6 +16,12 @@ kernel each (the baseline), against ``make reproduce``'s default: two at a time 
 and kernels forked from one pre-imported process (a server started by the run), from an
 empty cache (``cold_s``) and again into the same folder (``ours_s``, warm); medians of 3 rounds.
 
+``notebook_05``: notebook 05 alone from an empty cache, its loops over independent items (the
+Monte Carlo's plants, the sensor search's designs, the controller orders) in worker processes
+on every core (``cold_s``; ``ours_s`` warm, again into the same folder), against the same from
+an empty cache with those loops in the kernel itself (``AVI_REPRO_WORKERS=1``, the baseline);
+medians of 3 rounds.
+
 ``reproduce_memory``: the peak memory (PSS summed over the process tree) of one whole
 ``python -m avi_helpers.reproduce`` run, HTML included, from an empty cache.
 
@@ -196,12 +202,45 @@ def bench_reproduce_memory(interval=0.1):
             "peak_mb": peak}
 
 
+def bench_notebook_05(repeat=3):
+    """Notebook 05 alone (no HTML): from an empty cache with one process (the baseline), from
+    an empty cache with workers on every core (``cold``), and warm (the same folder again)."""
+    import os
+    import tempfile
+
+    from avi_helpers import reproduce
+    from avi_helpers.parallel import WORKERS_ENV, default_workers
+
+    def one(out, workers):
+        env = {WORKERS_ENV: None if workers is None else str(workers)}
+        t0 = time.perf_counter()
+        with reproduce.kernel_environment(env):
+            status = reproduce.run(["05"], {}, output_dir=out, html=False, progress=False,
+                                   log=lambda *a: None)
+        if any(status.values()):
+            raise RuntimeError(f"notebook 05 failed: {status}")
+        return time.perf_counter() - t0
+
+    times = {"one_process": [], "cold": [], "warm": []}
+    err = 0.0
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+            times["one_process"].append(one(a, 1))
+            times["cold"].append(one(b, None))
+            times["warm"].append(one(b, None))
+            err = max(err, _max_rel_diff(_numbers(Path(a) / "values"), _numbers(Path(b) / "values")))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    return {"ours_s": med["cold"], "baseline_s": med["one_process"], "ratio": med["one_process"] / med["cold"],
+            "warm_s": med["warm"], "workers": default_workers() if not os.environ.get(WORKERS_ENV) else None,
+            "max_rel_err": err, "repeats": repeat, "runs_s": times}
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     root, _, _ = output_dirs()
     benches = {"frf_84_1e4": bench_frf, "load_5000_sparse": bench_load_sparse,
                "monte_carlo_per_plant": bench_monte_carlo, "reproduce_all": bench_reproduce_all,
-               "reproduce_memory": bench_reproduce_memory}
+               "reproduce_memory": bench_reproduce_memory, "notebook_05": bench_notebook_05}
     unknown = [a for a in argv if a not in benches]
     if unknown:
         raise SystemExit(f"unknown benchmark(s) {unknown}; there are: {', '.join(benches)}")
@@ -212,6 +251,9 @@ def main(argv=None):
             continue
         print(f"{name}: ours {r['ours_s'] * 1e3:.2f} ms, baseline {r['baseline_s'] * 1e3:.2f} ms, "
               f"ratio {r['ratio']:.1f}x, max rel err {r['max_rel_err']:.2e} (median of {r['repeats']})")
+        if name == "notebook_05":
+            print(f"{name}: from an empty cache {r['ours_s']:.1f} s with workers, {r['baseline_s']:.1f} s "
+                  f"in one process (ratio {r['ratio']:.2f}x); warm {r['warm_s']:.1f} s")
         if "cold_s" in r:
             print(f"{name}: from an empty cache {r['cold_s']:.1f} s (ratio {r['cold_ratio']:.1f}x), "
                   f"warm {r['ours_s']:.1f} s, serial uncached {r['baseline_s']:.1f} s")

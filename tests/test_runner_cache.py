@@ -86,9 +86,14 @@ def test_parallel_runs_start_the_longest_notebook_first(tmp_path):
     from pathlib import Path
 
     books = [Path(f"{i:02d}_x.ipynb") for i in range(1, 6)]
-    assert reproduce._longest_first(books, {}) == books[::-1]
+    # no times: the last notebook first, the others in order (so that 04 does not start with
+    # 05 and wait for the design they share)
+    assert reproduce._longest_first(books, {}) == books[-1:] + books[:-1]
+    assert reproduce._longest_first(books[::-1], {}) == books[-1:] + books[:-1]
     secs = {"01_x": 3.0, "03_x": 30.0, "04_x": 12.0}
     assert [b.stem for b in reproduce._longest_first(books, secs)] == ["03_x", "04_x", "01_x", "05_x", "02_x"]
+    secs = {"05_x": 30.0}
+    assert [b.stem for b in reproduce._longest_first(books, secs)] == ["05_x", "04_x", "01_x", "02_x", "03_x"]
     run = {"notebooks": {"01_x": {"status": "ok", "started": "2026-01-01T10:00:00+00:00",
                                   "finished": "2026-01-01T10:00:04.5+00:00"},
                          "02_x": {"status": "failed", "started": "2026-01-01T10:00:00+00:00",
