@@ -11,14 +11,15 @@ nominal subframe basis, closed-loop poles, worst in-band |S0| on 200 points), ag
 plain route (the whole engine model built again, ``control.frequency_response`` of the
 closed-loop S); ratio of the per-plant medians over the same samples.
 
-``reproduce_all``: every notebook headless, one at a time with the cache off and an ordinary
+``reproduce_all``: every notebook headless (``python -m avi_helpers.reproduce``, a process per
+run, as ``make reproduce``), one at a time with the cache off and an ordinary
 kernel each (the baseline), against ``make reproduce``'s default: two at a time with the cache
 and kernels forked from one pre-imported process (a server started by the run), from an
 empty cache (``cold_s``) and again into the same folder (``ours_s``, warm); medians of 3 rounds.
 
 ``notebook_05``: notebook 05 alone from an empty cache, its loops over independent items (the
 Monte Carlo's plants, the sensor search's designs, the controller orders) in worker processes
-on every core (``cold_s``; ``ours_s`` warm, again into the same folder), against the same from
+on every core (``ours_s``; ``warm_s`` again into the same folder), against the same from
 an empty cache with those loops in the kernel itself (``AVI_REPRO_WORKERS=1``, the baseline);
 medians of 3 rounds.
 
@@ -132,23 +133,34 @@ def _max_rel_diff(a, b):
     return max((abs(a[k] - b[k]) / max(abs(a[k]), 1e-300) for k in a if a[k] != b[k]), default=0.0)
 
 
+def _reproduce_cli(out, *args, env=None, unset=()):
+    """Seconds of one ``python -m avi_helpers.reproduce --no-html -o out *args`` (what
+    ``make reproduce`` runs: a process of its own, whose pool workers start from the runner
+    module, not from this one)."""
+    import os
+    import subprocess
+
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "avi_helpers.reproduce", "--no-html", "-o", str(out), *args],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                          env={k: v for k, v in dict(os.environ, **(env or {})).items() if k not in unset})
+    if proc.returncode:
+        raise RuntimeError(f"reproduce {' '.join(args)} failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
+    return time.perf_counter() - t0
+
+
 def bench_reproduce_all(repeat=3):
-    """Every notebook headless (no HTML): the baseline one at a time with the cache off and
-    ordinary kernels, ours two at a time with the cache and forked kernels, from an empty
-    cache (``cold``) and once more into the same output folder (``warm``: every cached product
-    found). Medians over ``repeat`` rounds; ``max_rel_err`` is the largest relative difference
-    of any reproduced number between the serial uncached run and the warm cached one."""
+    """Every notebook headless (no HTML), from the command line: the baseline one at a time
+    with the cache off and ordinary kernels, ours two at a time with the cache and forked
+    kernels, from an empty cache (``cold``) and once more into the same output folder
+    (``warm``: every cached product found). Medians over ``repeat`` rounds; ``max_rel_err`` is
+    the largest relative difference of any reproduced number between the serial uncached run
+    and the warm cached one."""
     import tempfile
 
-    from avi_helpers import reproduce
-
     def one(out, jobs, use_cache, kernels="preimported"):
-        t0 = time.perf_counter()
-        status = reproduce.run(None, {}, output_dir=out, html=False, progress=False,
-                               log=lambda *a: None, jobs=jobs, use_cache=use_cache, kernels=kernels)
-        if any(status.values()):
-            raise RuntimeError(f"a notebook failed: {status}")
-        return time.perf_counter() - t0
+        return _reproduce_cli(out, "-j", str(jobs), *([] if use_cache else ["--no-cache"]),
+                              *(["--plain-kernels"] if kernels == "plain" else []))
 
     times = {"serial": [], "cold": [], "warm": []}
     err = 0.0
@@ -208,18 +220,12 @@ def bench_notebook_05(repeat=3):
     import os
     import tempfile
 
-    from avi_helpers import reproduce
-    from avi_helpers.parallel import WORKERS_ENV, default_workers
+    from avi_helpers.parallel import WORKERS_ENV
 
     def one(out, workers):
-        env = {WORKERS_ENV: None if workers is None else str(workers)}
-        t0 = time.perf_counter()
-        with reproduce.kernel_environment(env):
-            status = reproduce.run(["05"], {}, output_dir=out, html=False, progress=False,
-                                   log=lambda *a: None)
-        if any(status.values()):
-            raise RuntimeError(f"notebook 05 failed: {status}")
-        return time.perf_counter() - t0
+        if workers is None:
+            return _reproduce_cli(out, "-n", "05", unset=(WORKERS_ENV,))
+        return _reproduce_cli(out, "-n", "05", env={WORKERS_ENV: str(workers)})
 
     times = {"one_process": [], "cold": [], "warm": []}
     err = 0.0
@@ -231,7 +237,7 @@ def bench_notebook_05(repeat=3):
             err = max(err, _max_rel_diff(_numbers(Path(a) / "values"), _numbers(Path(b) / "values")))
     med = {k: statistics.median(v) for k, v in times.items()}
     return {"ours_s": med["cold"], "baseline_s": med["one_process"], "ratio": med["one_process"] / med["cold"],
-            "warm_s": med["warm"], "workers": default_workers() if not os.environ.get(WORKERS_ENV) else None,
+            "warm_s": med["warm"], "workers": len(os.sched_getaffinity(0)),
             "max_rel_err": err, "repeats": repeat, "runs_s": times}
 
 
