@@ -15,9 +15,15 @@ Legibility at the displayed size:
   window shrinks them, their text stays at least as large as a single-panel figure's.
 - :func:`legend_outside` puts the legend beside or below the axes; :func:`legend_best_corner`
   puts it in the corner of the axes that covers the fewest plotted points.
+
+Drawing a figure (its constrained layout, tick labels and rendering) takes most of a figure
+cell's time; :func:`figure_png` keeps each drawn PNG in the cache of :mod:`avi_helpers.cache`,
+keyed by the figure's whole state, so that a rerun with the same inputs shows the same bytes
+without drawing them again.
 """
 
 import io
+import pickle
 import struct
 from pathlib import Path
 
@@ -25,7 +31,7 @@ import matplotlib as mpl
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["use_style", "db", "freq_grid", "bode_axes", "plot_db", "mark_band", "save_figure",
+__all__ = ["use_style", "db", "freq_grid", "bode_axes", "plot_db", "mark_band", "save_figure", "figure_png",
            "subplots", "figure_size", "curve_style", "legend_outside", "legend_best_corner", "covered",
            "LINESTYLES", "COLORS", "FIGURE_WIDTH_IN", "DISPLAY_WIDTH_PX"]
 
@@ -256,13 +262,76 @@ def _inline_backend():
     return "inline" in mpl.get_backend()
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+class _FigureStatePickler(pickle.Pickler):
+    """Pickles a figure as its state, without the two parts that name objects of this process:
+    the figure's number (how many figures the process made before) and each transform's
+    back-references to its parents (keyed by ``id``); neither changes what is drawn."""
+
+    def reducer_override(self, obj):
+        from matplotlib.figure import Figure
+        from matplotlib.transforms import TransformNode
+
+        drop = ("_parents",) if isinstance(obj, TransformNode) else (
+            ("_number", "_restore_to_pylab") if isinstance(obj, Figure) else None)
+        if drop is None:
+            return NotImplemented
+        rv = obj.__reduce_ex__(pickle.HIGHEST_PROTOCOL)
+        state = rv[2] if len(rv) > 2 else None
+        if isinstance(state, dict):
+            state = {k: v for k, v in state.items() if k not in drop}
+        return (rv[0], rv[1], state) + tuple(rv[3:])
+
+
+def _figure_state(fig):
+    """The figure's state as bytes, or None for a figure that does not pickle."""
+    buf = io.BytesIO()
+    try:
+        _FigureStatePickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(fig)
+    except Exception:  # noqa: BLE001 - an artist that does not pickle: the figure is drawn
+        return None
+    return buf.getvalue()
+
+
+def _is_png(data):
+    return isinstance(data, bytes) and data[:8] == _PNG_SIGNATURE and data[12:16] == b"IHDR"
+
+
+def figure_png(fig):
+    """``fig`` as PNG bytes: what ``fig.savefig(buf, format="png")`` writes, taken from the
+    cache of :mod:`avi_helpers.cache` when the same figure was drawn before.
+
+    The entry is keyed by the figure's whole state (its pickle: every artist with its data and
+    properties, the figure's size and resolution), every rcParam and matplotlib's version,
+    besides the package's source and library versions that key every entry; what is read back
+    must be a PNG. A figure that does not pickle (an artist holding a lambda) is drawn each
+    time. On a cache hit ``fig`` itself is not drawn: its layout is not run.
+    """
+    from .cache import cached
+
+    def draw():
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png")
+        return buf.getvalue()
+
+    state = _figure_state(fig)
+    if state is None:
+        return draw()
+    rc = repr([(k, repr(mpl.rcParams[k])) for k in sorted(mpl.rcParams) if k != "backend"])
+    return cached("figure_png", {"figure": state, "rcparams": rc, "matplotlib": mpl.__version__},
+                  draw, check=_is_png)
+
+
 def save_figure(fig, figures_dir, name):
     """Save ``fig`` as ``figures_dir/name.png`` (``name`` like ``"fig05_modal_vs_balanced"``).
 
-    In a notebook kernel (the inline backend) the figure is drawn once: the saved PNG is what
-    the notebook shows, at the size the inline backend would have shown the figure
-    (``fig.dpi``), and the figure is closed so that it is not drawn a second time at the end of
-    the cell. Elsewhere the figure is saved and left open.
+    In a notebook kernel (the inline backend) the figure is drawn once, or not at all when the
+    cache holds it (:func:`figure_png`): the saved PNG is what the notebook shows, at the size
+    the inline backend would have shown the figure (``fig.dpi``), and the figure is closed so
+    that it is not drawn a second time at the end of the cell. Elsewhere the figure is saved
+    and left open.
     """
     if not name.startswith("fig") or Path(name).suffix:
         raise ValueError(f"figure names look like 'figNN_what' without extension, got {name!r}")
@@ -272,9 +341,7 @@ def save_figure(fig, figures_dir, name):
         return path
     from IPython.display import Image, display
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    png = buf.getvalue()
+    png = figure_png(fig)
     path.write_bytes(png)
     width_px = struct.unpack(">I", png[16:20])[0]           # the PNG header's width
     dpi = mpl.rcParams["savefig.dpi"]

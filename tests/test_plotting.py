@@ -165,3 +165,68 @@ def test_outside_a_notebook_the_figure_is_saved_and_left_open(tmp_path):
     assert path.read_bytes()[:4] == b"\x89PNG" and fig.number in plt.get_fignums()
     with pytest.raises(ValueError, match="figNN_what"):
         plotting.save_figure(fig, tmp_path, "fig98_test.png")
+
+
+def _bode(n=3, label="curve", width=None):
+    fig, ax = plotting.subplots()
+    f = np.geomspace(1, 2000, 500)
+    for k in range(n):
+        ax.semilogx(f, plotting.db(1 / (1 - (f / (40.0 * (k + 1))) ** 2 + 0.05j * f / (40.0 * (k + 1)))),
+                    label=f"{label} {k}", lw=width)
+    ax.set_xlabel("frequency (Hz)")
+    plotting.legend_outside(ax)
+    return fig
+
+
+def _drawn(fig):
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def test_figure_png_is_the_drawn_png_and_a_rerun_reads_it_back(tmp_path, monkeypatch):
+    from avi_helpers import cache
+
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    reference = _drawn(_bode())
+    first = plotting.figure_png(_bode())
+    assert first == reference and cache.events()[-1].status == "miss"
+    (entry,) = tmp_path.glob("figure_png-*.pkl")
+    draws = []
+    draw = matplotlib.figure.Figure.draw
+    monkeypatch.setattr(matplotlib.figure.Figure, "draw", lambda self, r: draws.append(1) or draw(self, r))
+    fig = _bode()                                   # the same figure made again (another number)
+    assert plotting.figure_png(fig) == reference and cache.events()[-1].status == "hit" and not draws
+    monkeypatch.setattr(matplotlib.figure.Figure, "draw", draw)
+    # anything that changes the drawing is a new entry: data, text, a property, an rcParam
+    for other in (lambda: _bode(n=2), lambda: _bode(label="Curve"), lambda: _bode(width=2.5)):
+        png = plotting.figure_png(other())
+        assert cache.events()[-1].status == "miss" and png != reference and png == _drawn(other())
+    with matplotlib.rc_context({"savefig.dpi": 80}):
+        png = plotting.figure_png(_bode())
+        assert cache.events()[-1].status == "miss" and png == _drawn(_bode()) != reference
+    # a damaged entry is drawn again
+    raw = bytearray(entry.read_bytes())
+    raw[-30] ^= 0xFF
+    entry.write_bytes(bytes(raw))
+    assert plotting.figure_png(_bode()) == reference and cache.events()[-1].status == "recomputed"
+
+
+def test_figure_png_draws_a_figure_that_does_not_pickle(tmp_path, monkeypatch):
+    from matplotlib.ticker import FuncFormatter
+
+    from avi_helpers import cache
+
+    monkeypatch.delenv(cache.ENV_OFF, raising=False)
+    monkeypatch.setenv(cache.ENV_DIR, str(tmp_path))
+    def fig():
+        f = _bode()
+        f.axes[0].yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:.0f} dB"))
+        return f
+
+    n_events = len(cache.events())
+    assert plotting.figure_png(fig()) == _drawn(fig())
+    assert len(cache.events()) == n_events and not list(tmp_path.glob("figure_png-*"))
