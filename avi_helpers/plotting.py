@@ -307,7 +307,8 @@ def figure_png(fig):
     properties, the figure's size and resolution), every rcParam and matplotlib's version,
     besides the package's source and library versions that key every entry; what is read back
     must be a PNG. A figure that does not pickle (an artist holding a lambda) is drawn each
-    time. On a cache hit ``fig`` itself is not drawn: its layout is not run.
+    time. The fonts installed on the machine are not part of the key. On a cache hit ``fig``
+    itself is not drawn: its layout is not run.
     """
     from .cache import cached
 
