@@ -6,7 +6,8 @@ computed by worker processes forked from the calling one (a notebook kernel incl
 sent to the workers. Each item's result comes back through :func:`avi_helpers.cache.dumps`, which
 carries ``control.StateSpace`` objects (plain pickling does not); an exception raised by ``func``
 is raised again in the caller; warnings issued in a worker are issued again in the caller, and
-what a worker prints is printed there, after its item. A worker computes exactly what the
+what a worker prints is printed there, after its item; a worker that dies is an error, not a
+wait. A worker computes exactly what the
 caller would have: the numbers do not depend on the number of workers (one BLAS thread per
 process, :mod:`avi_helpers.startup`).
 
@@ -19,6 +20,8 @@ forked (Windows), the loop runs here, as a plain loop.
 import contextlib
 import io
 import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 import os
 import signal
 import sys
@@ -138,12 +141,16 @@ def parallel_map(func, items, workers=None, desc=None, unit="it"):
         return [func(x) for x in progress(items, desc=desc, unit=unit)]
     chunk = max(1, n // (workers * 8))      # a few dozen hand-outs: balance against overhead
     _TASK = (func, items)
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                               initializer=_worker_start)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)     # fork with threads (Python >= 3.12)
-            pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_start)
-        with pool:
-            return [_deliver(*r) for r in progress(pool.imap(_run_one, range(n), chunksize=chunk),
-                                                   total=n, desc=desc, unit=unit)]
+            results = pool.map(_run_one, range(n), chunksize=chunk)
+        return [_deliver(*r) for r in progress(results, total=n, desc=desc, unit=unit)]
+    except BrokenProcessPool as err:          # a worker died (killed, out of memory, a crash)
+        raise RuntimeError(f"a worker process of parallel_map died ({err}); rerun with "
+                           f"{WORKERS_ENV}=1 to compute in this process") from None
     finally:
+        pool.shutdown(wait=True, cancel_futures=True)
         _TASK = None

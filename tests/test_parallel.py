@@ -204,3 +204,15 @@ def test_workers_forked_from_a_notebook_kernel(kernel, tmp_path, monkeypatch):
     assert result["kernel"] not in result["pids"] and 1 <= len(result["pids"]) <= 2
     assert stdout[:-1] == [f"inside {i}" for i in range(6)]
     assert "UserWarning: item two" in stderr
+
+
+@needs_fork
+def test_a_worker_that_dies_is_an_error_not_a_hang():
+    def dies(x):
+        if x == 2:
+            os._exit(3)
+        return x
+
+    with pytest.raises(RuntimeError, match="worker process .* died"):
+        par.parallel_map(dies, range(4), workers=2)
+    assert par.parallel_map(lambda x: x, range(4), workers=2) == [0, 1, 2, 3]     # usable again
