@@ -7,9 +7,8 @@ sent to the workers. Each item's result comes back through :func:`avi_helpers.ca
 carries ``control.StateSpace`` objects (plain pickling does not); an exception raised by ``func``
 is raised again in the caller; warnings issued in a worker are issued again in the caller, and
 what a worker prints is printed there, after its item; a worker that dies is an error, not a
-wait. A worker computes exactly what the
-caller would have: the numbers do not depend on the number of workers (one BLAS thread per
-process, :mod:`avi_helpers.startup`).
+wait. A worker computes exactly what the caller would have: the numbers do not depend on the
+number of workers (one BLAS thread per process, :mod:`avi_helpers.startup`).
 
 How many workers: the ``workers`` argument, else the environment variable
 ``AVI_REPRO_WORKERS`` (a whole number >= 1), else the number of cores this process may use.
@@ -20,12 +19,12 @@ forked (Windows), the loop runs here, as a plain loop.
 import contextlib
 import io
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 import os
 import signal
 import sys
 import warnings
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 from .cache import dumps, loads
 from .progress import progress

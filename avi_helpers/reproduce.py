@@ -323,8 +323,8 @@ def run(selection=None, params=None, output_dir=None, notebooks_dir=NOTEBOOKS_DI
         the others in order) and each notebook's report is printed in notebook order once it
         has finished; outputs are the same as with ``jobs=1``. The cores are shared among the
         notebooks that run at once: each kernel's loops over independent items
-        (:mod:`avi_helpers.parallel`) get ``cores // jobs`` processes, unless
-        ``AVI_REPRO_WORKERS`` is set.
+        (:mod:`avi_helpers.parallel`) get ``cores // min(jobs, number of notebooks)``
+        processes, unless ``AVI_REPRO_WORKERS`` is set.
     use_cache : bool
         Let the notebooks share expensive products through the cache in
         ``<output folder>/cache`` (:mod:`avi_helpers.cache`); False computes everything
