@@ -13,6 +13,7 @@ from avi_helpers import parallel as par
 from avi_helpers import reproduce
 from avi_helpers import search as srch
 from avi_helpers import uncertainty as unc
+import test_search
 from reference import modal_plant
 
 needs_fork = pytest.mark.skipif(not hasattr(os, "fork"), reason="worker processes are forked")
@@ -134,11 +135,8 @@ def _rows_equal(a, b):
                 assert ra[k] == rb[k], k
 
 
-SPEC = dict(band_hz=[30.0, 200.0], s_band_db=-20.0, sf_low_f_hz=10.0, sf_low_db=-20.0,
-            outband_hz=[15.0, 400.0])
-PARAMS = dict(order=4, rp_db=0.5, rs_db=40.0, W1_gain=10.6, W1_floor=0.35, W1_f_lo_hz=30.0,
-              W1_f_hi_hz=200.0, W2_gain=10.6, W2_floor=0.05, W2_f_hz=10.0,
-              V={"n_modes": 2, "zeta_factor": 2.0}, W2_roll_gain=0.0, W2_roll_hz=None)
+PARAMS = dict(test_search.PARAMS, W2_roll_gain=0.0, W2_roll_hz=None)     # the searches' weights, no roll-off
+SPEC = test_search.SPEC
 
 
 @needs_fork
