@@ -11,7 +11,7 @@ import numpy as np
 from . import modal
 from .realization import ModalForm, first_order_ss, zeros
 
-__all__ = ["h2_feedthrough", "log_band_fraction", "bands", "conditions_by_factor",
+__all__ = ["h2_feedthrough", "log_band_fraction", "bands", "factor_ladder", "conditions_by_factor",
            "pbh_controllability", "zero_distance_decay_rates", "table1_damping_sign"]
 
 
@@ -60,6 +60,25 @@ def bands(f, mask):
             out.append((float(f[start]), float(f[stop])))
             start = None
     return out
+
+
+def factor_ladder(much_smaller):
+    """The factors read into "much smaller than" for the table of conditions (14)-(16):
+    ``much_smaller / 2``, ``much_smaller`` and ``2 much_smaller``, without those that do not
+    exceed 1 (``a << b`` read as ``factor a < b`` means nothing for a factor of 1 or less).
+
+    Returns ``(factors, note)``: ``note`` says which were left out (None if none was).
+    """
+    x = float(much_smaller)
+    if not (np.isfinite(x) and x > 1):
+        raise ValueError(f"much_smaller must be a finite number above 1, got {much_smaller!r}")
+    ladder = [x / 2, x, 2 * x]
+    factors = [F for F in ladder if F > 1]
+    dropped = [F for F in ladder if F <= 1]
+    note = (None if not dropped else
+            "left out of the table: factor " + ", ".join(f"{F:g}" for F in dropped)
+            + " (a factor must exceed 1 to mean 'much smaller')")
+    return factors, note
 
 
 def conditions_by_factor(f, terms, peak, h1_exact, factors):

@@ -105,3 +105,16 @@ def test_bad_input_is_refused(iso, change, message):
     args = _args(iso) | change
     with pytest.raises(ValueError, match=message):
         MechanicalSystem(**args)
+
+
+def test_factor_ladder_keeps_factors_above_one():
+    from avi_helpers.modal_checks import factor_ladder
+
+    assert factor_ladder(10.0) == ([5.0, 10.0, 20.0], None)
+    factors, note = factor_ladder(2.0)                  # 2 / 2 = 1 means nothing: left out
+    assert factors == [2.0, 4.0] and "factor 1" in note
+    factors, note = factor_ladder(1.5)
+    assert factors == [1.5, 3.0] and "0.75" in note
+    for bad in (1.0, 0.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="much_smaller"):
+            factor_ladder(bad)

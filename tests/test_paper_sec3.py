@@ -147,7 +147,7 @@ def test_table1_damping_sign():
 def test_notebooks_01_02_run_on_other_parameters(tmp_path):
     runs = [dict(asymmetry=0.0, m2=10.0),                                  # symmetric receiver; eq. (27) as printed
             dict(m_machine=200.0, c_stage=1000.0, f_max=20.0, c2=0.1, k2=1.0),  # identical oscillators
-            dict(k_stage=1.0e6, much_smaller=3.0, c1=5.0)]                 # an overdamped oscillator
+            dict(k_stage=1.0e6, much_smaller=2.0, c1=5.0)]                 # an overdamped oscillator; factor 2 / 2 = 1 left out
     for i, params in enumerate(runs):
         out = tmp_path / f"run{i}"
         status = reproduce.run(["01", "02"], params=params, output_dir=out, html=False, progress=False,
@@ -157,3 +157,6 @@ def test_notebooks_01_02_run_on_other_parameters(tmp_path):
         assert v02["values"]["hsv_1"]["paper"] is None                       # not the paper's system
         assert "fig6_bt23_improved" not in v02["verdicts"] and v02["verdicts"]["eq27_misprint"]["status"] == "misprint"
         assert (out / "verdicts.csv").exists()
+        v01 = json.loads((out / "values" / "01_modal_theory.json").read_text())["values"]
+        m = params.get("much_smaller", 10.0)
+        assert v01["much_smaller_factors"]["reproduced"] == [x for x in (m / 2, m, 2 * m) if x > 1]
