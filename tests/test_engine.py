@@ -277,3 +277,24 @@ def test_fe_convergence_is_cached_by_its_inputs(tmp_path, monkeypatch):
     monkeypatch.setenv(cache.ENV_OFF, "1")
     fresh = fe_convergence(params, flex, 24, (30.0, 600.0), ValueBook("t"), n_freq=300)
     assert fresh.data == c.data and 0 < fresh["force"] < fresh["accel"]
+
+
+def test_actuator_positions_are_the_cross_member_nodes_and_others_are_refused():
+    from avi_helpers.engine.analysis import actuator_positions, flex_rigid_sweep, move_actuator
+    from avi_helpers.engine.subframe import frame_nodes
+
+    params = load_parameters()
+    pv = plain(params)
+    ys = actuator_positions(params)
+    b1 = np.asarray(pv["bushings"]["B1"]["point"])
+    assert any(abs(y - b1[1]) < 1e-9 for y in ys) and ys == sorted(ys) and len(ys) >= 3
+    nodes = frame_nodes(pv["subframe"])
+    assert len(nodes) == len(build_frame(pv["subframe"]).nodes)     # the mesh the frame is built on
+    moved = plain(move_actuator(params, ys[1]))
+    assert moved["bushings"]["B1"]["point"][1] == ys[1] == moved["subframe"]["attach"]["B1"][1]
+    build_engine_model(move_actuator(params, ys[-1]), "rigid")        # a node: the model builds
+    off = 0.5 * (ys[0] + ys[1])
+    with pytest.raises(ValueError, match="not a node of the rear cross member"):
+        move_actuator(params, off)
+    with pytest.raises(ValueError, match=r"not nodes of the rear cross member; the nodes are at y = "):
+        flex_rigid_sweep(params, [ys[0], off], [300.0], np.geomspace(10, 100, 20))

@@ -14,9 +14,10 @@ from ..reduction import balanced_truncation, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
 from .model import build_engine_model
 from .parameters import plain, set_value
+from .subframe import frame_nodes
 
 __all__ = ["frf", "max_rel_diff", "damping_shares", "feasible_order", "select_dominant_modes", "mode_direction",
-           "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
+           "actuator_positions", "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
            "balanced_reduction", "dominant_sweep"]
 
 
@@ -186,13 +187,28 @@ def mode_direction(model, pole):
     return {"alignment": float(qphi / d), "b1_motion": float(d / umax), "factor": float(qphi / umax)}
 
 
+def actuator_positions(params):
+    """The sideways positions ``y`` (m, ascending) that :func:`move_actuator` can move B1 to:
+    the nodes of the frame on the line through B1 along ``y`` (the rear cross member)."""
+    pv = plain(params)
+    b1 = np.asarray(pv["bushings"]["B1"]["point"], dtype=float)
+    nodes = frame_nodes(pv["subframe"])
+    on = (np.abs(nodes[:, 0] - b1[0]) < 1e-9) & (np.abs(nodes[:, 2] - b1[2]) < 1e-9)
+    return sorted(float(y) for y in nodes[on, 1])
+
+
 def move_actuator(params, y):
     """Parameters with B1 (and the torque-rod, kept parallel) moved sideways to ``y`` (m).
 
-    B1 stays on the rear cross member; ``y`` must be one of its nodes. The engine-side
-    point B2 moves with it, so the rod keeps its direction.
+    B1 stays on the rear cross member; ``y`` must be one of its nodes
+    (:func:`actuator_positions`), else a ValueError lists them. The engine-side point B2
+    moves with it, so the rod keeps its direction.
     """
     pv = plain(params)
+    allowed = actuator_positions(params)
+    if not any(abs(float(y) - a) < 1e-9 for a in allowed):
+        raise ValueError(f"B1 position y = {y!r} m is not a node of the rear cross member; "
+                         "the nodes are at y = " + ", ".join(f"{a:.4g}" for a in allowed) + " m")
     p = copy.deepcopy(params)
     b1 = list(pv["bushings"]["B1"]["point"])
     b2 = list(pv["bushings"]["B2"]["point"])
@@ -216,6 +232,11 @@ def flex_rigid_sweep(params, ys, dampings, f_hz, band=(20.0, 1000.0)):
         ``"force"``, ``"accel"``: arrays of shape ``(len(ys), len(dampings))`` of
         ``max |H_flex - H_rigid| / |H_flex|`` over ``band``.
     """
+    allowed = actuator_positions(params)
+    bad = [y for y in ys if not any(abs(float(y) - a) < 1e-9 for a in allowed)]
+    if bad:
+        raise ValueError(f"B1 positions {bad} (m) are not nodes of the rear cross member; the nodes "
+                         "are at y = " + ", ".join(f"{a:.4g}" for a in allowed) + " m")
     shape = (len(ys), len(dampings))
     inputs = {"params": params, "ys": list(ys), "dampings": list(dampings),
               "f_hz": np.asarray(f_hz, dtype=float), "band": list(band)}

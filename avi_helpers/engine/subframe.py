@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["tube_section", "beam_element", "FrameFE", "build_frame", "rigid_body_modes",
+__all__ = ["tube_section", "beam_element", "FrameFE", "frame_nodes", "build_frame", "rigid_body_modes",
            "craig_bampton", "residual_attachment", "SubframeBasis", "subframe_basis", "skew"]
 
 
@@ -183,28 +183,9 @@ def _point(p, key):
     return v
 
 
-def build_frame(sf):
-    """Build the ladder-frame FE model from the ``subframe`` parameter block.
-
-    Parameters
-    ----------
-    sf : dict
-        Plain values of the ``subframe`` block of ``data/engine_parameters.json``: material
-        (``E``, ``nu``, ``rho``), ``members`` (straight tubes: end points, section, number of
-        elements, group), ``masses`` (lumped masses at points) and ``attach`` (named
-        attachment points that must coincide with nodes).
-
-    Returns
-    -------
-    FrameFE
-    """
-    E, nu, rho = float(sf["E"]), float(sf["nu"]), float(sf["rho"])
-    for nm, val in (("subframe.E", E), ("subframe.rho", rho)):
-        if not val > 0:
-            raise ValueError(f"{nm} must be positive, got {val}")
-    if not (0 <= nu < 0.5):
-        raise ValueError(f"subframe.nu must be in [0, 0.5), got {nu}")
-    G = E / (2 * (1 + nu))
+def _mesh(sf):
+    """The frame's nodes and elements from its ``members``: ``(nodes, elems, groups, sections,
+    ups, members)``; members meeting at a point share its node."""
     nodes = []
 
     def node_at(p):
@@ -229,7 +210,38 @@ def build_frame(sf):
             members.append(name)
             secs.append(sec)
             ups.append(up)
-    nodes = np.array(nodes)
+    return np.array(nodes), elems, groups, secs, ups, members
+
+
+def frame_nodes(sf):
+    """The node coordinates (n, 3) of the frame of the ``subframe`` parameter block (plain
+    values), without assembling it: the points where masses and attachments may sit."""
+    return _mesh(sf)[0]
+
+
+def build_frame(sf):
+    """Build the ladder-frame FE model from the ``subframe`` parameter block.
+
+    Parameters
+    ----------
+    sf : dict
+        Plain values of the ``subframe`` block of ``data/engine_parameters.json``: material
+        (``E``, ``nu``, ``rho``), ``members`` (straight tubes: end points, section, number of
+        elements, group), ``masses`` (lumped masses at points) and ``attach`` (named
+        attachment points that must coincide with nodes).
+
+    Returns
+    -------
+    FrameFE
+    """
+    E, nu, rho = float(sf["E"]), float(sf["nu"]), float(sf["rho"])
+    for nm, val in (("subframe.E", E), ("subframe.rho", rho)):
+        if not val > 0:
+            raise ValueError(f"{nm} must be positive, got {val}")
+    if not (0 <= nu < 0.5):
+        raise ValueError(f"subframe.nu must be in [0, 0.5), got {nu}")
+    G = E / (2 * (1 + nu))
+    nodes, elems, groups, secs, ups, members = _mesh(sf)
     n = 6 * len(nodes)
     K = np.zeros((n, n))
     M = np.zeros((n, n))
