@@ -14,6 +14,7 @@ import numpy as np
 
 from .lti import freqresp
 from .plotting import bode_axes, db, mark_band, plot_db
+from .robustness import band_label
 
 __all__ = ["SPEC_COLOR", "legend_below", "spec_bounds", "design_models_figure", "tradeoff_figure",
            "sensitivity_figure", "bode_area_figure", "with_without_v_figure", "weights_figure",
@@ -93,8 +94,8 @@ def tradeoff_figure(rows, spec, controller_order, title):
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
     ok = [r for r in rows if r["stable_full"]]
     ords = [r["order"] for r in ok]
-    ax.plot(ords, [r["full"]["s_band_max_db"] for r in ok], "o-", label="worst |S₀| over 30–200 Hz")
-    ax.plot(ords, [r["full"]["sf_low_max_db"] for r in ok], "s--", label="worst |S₀F| below 10 Hz")
+    ax.plot(ords, [r["full"]["s_band_max_db"] for r in ok], "o-", label=f"worst |S₀| over {band_label(spec)}")
+    ax.plot(ords, [r["full"]["sf_low_max_db"] for r in ok], "s--", label=f"worst |S₀F| below {spec['sf_low_f_hz']:g} Hz")
     unst = [r["order"] for r in rows if not r["stable_full"]]
     if unst:
         ax.plot(unst, [0] * len(unst), "x", color="tab:red", ms=9, label="closed loop unstable")

@@ -9,7 +9,7 @@ ledgers.
 import numpy as np
 
 from .realization import zeros
-from .robustness import relative_error
+from .robustness import band_label, relative_error
 
 __all__ = ["sensitivity_areas", "zero_summary", "zero_table", "zero_sentence", "spec40_table", "cancellation_table",
            "cancellation_reading", "roll_text", "monte_carlo_table", "monte_carlo_reading", "sensor_table"]
@@ -58,12 +58,13 @@ def zero_sentence(r, src, f_min_hz):
             f"relative error largest, {r['d_max']:.0f} %, at {r['d_f']:.2f} Hz{edge}")
 
 
-def spec40_table(search):
+def spec40_table(search, spec):
     """The rows of :func:`avi_helpers.search.spec40_search`: stability and the two parts of
-    (40) on the design and the complete model, for every filter and controller order."""
+    (40) (the specification ``spec``, as the search used it) on the design and the complete
+    model, for every filter and controller order."""
     fmt = lambda m, k: "–" if m is None or not m["stable"] else f"{m[k]:.1f}"
-    lines = ["| filter order | controller order | stable: design / complete | worst \\|S\\| 30–200 Hz: design / complete (dB) | "
-             "worst \\|SF\\| < 10 Hz: design / complete (dB) | peak \\|S\\|, complete (dB) | (40) met on the complete model |",
+    lines = [f"| filter order | controller order | stable: design / complete | worst \\|S\\| {band_label(spec)}: design / complete (dB) | "
+             f"worst \\|SF\\| < {spec['sf_low_f_hz']:g} Hz: design / complete (dB) | peak \\|S\\|, complete (dB) | (40) met on the complete model |",
              "|---|---|---|---|---|---|---|"]
     for run in search["runs"]:
         if "error" in run:

@@ -27,7 +27,13 @@ from .reduction import hinf_norm
 
 __all__ = ["ClosedLoop", "closed_loop", "closed_loop_poles", "is_closed_loop_stable",
            "sensitivities", "relative_error", "robust_stability", "performance_degradation",
-           "band_max_db", "spec_metrics", "cancellation_report", "delta_system"]
+           "band_max_db", "band_label", "spec_metrics", "cancellation_report", "delta_system"]
+
+
+def band_label(spec):
+    """The regulation band of a specification (40) as text, e.g. ``"30–200 Hz"``."""
+    lo, hi = spec["band_hz"]
+    return f"{lo:g}–{hi:g} Hz"
 
 
 def _feedback_plant(G):

@@ -11,6 +11,7 @@ import numpy as np
 from .design_figures import legend_below
 from .lti import freqresp
 from .plotting import LINESTYLES, bode_axes, db, mark_band, plot_db
+from .robustness import band_label
 
 __all__ = ["fig14_figure", "degradation_figure", "monte_carlo_figure", "sensor_figure",
            "run_up_figure"]
@@ -72,7 +73,7 @@ def monte_carlo_figure(mc, summary, spec, spread, n_params):
         ax.step(x, np.arange(1, x.size + 1) / mc.n, where="post", ls=LINESTYLES[j % 4],
                 label=f"{nm}: {100 * summary[nm]['stable_frac']:.1f} % stable")
     ax.axvline(spec["s_band_db"], color="tab:purple", lw=1, label=f"(40): {spec['s_band_db']:g} dB".replace("-", "−"))
-    ax.set_xlabel("worst |S₀| over 30–200 Hz (dB)")
+    ax.set_xlabel(f"worst |S₀| over {band_label(spec)} (dB)")
     ax.set_ylabel("fraction of all plants (stable loops only)")
     ax.set_title(f"Study 1: {mc.n} plants, ±{100 * spread:.0f} % on {n_params} parameters")
     legend_below(ax)

@@ -7,7 +7,9 @@ force transmitted to the subframe (eq. (8)) and the actuator force are simulated
 without control.
 
 * :func:`disturbance_load` and :func:`disturbance_plant` add a second input to the model of
-  eq. (1): ``M x'' + C x' + K x = q u + b d``, with ``b`` a load vector on an engine DOF;
+  eq. (1): ``M x'' + C x' + K x = q u + b d``, with ``b`` a load vector on an engine DOF
+  (:func:`excitation_load`: on a DOF of a model file, through its modal basis if it was
+  reduced); :func:`disturbance_reach` tells whether that load reaches ``y_F`` at all;
   outputs are the total transmitted force ``y_F = u - k q^T x - c q^T x'`` (eq. (8)) and the
   subframe acceleration ``y_a = v^T x''`` (eq. (10)).
 * :func:`closed_loop_disturbance` closes ``u = -F y_F`` (the sign convention of
@@ -24,9 +26,10 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
+from .lti import freqresp
 from .modal import MechanicalSystem
 
-__all__ = ["disturbance_load", "disturbance_plant", "closed_loop_disturbance", "discretize_foh",
+__all__ = ["disturbance_load", "excitation_load", "disturbance_reach", "disturbance_plant", "closed_loop_disturbance", "discretize_foh",
            "simulate", "Sweep", "engine_order_sweep", "amplitude_spectrum", "band_energy_db",
            "frf_matrices"]
 
@@ -54,6 +57,34 @@ def disturbance_load(system, dof):
     b = np.zeros(system.n)
     b[i] = 1.0
     return b
+
+
+def excitation_load(subject, dof):
+    """The load vector ``b`` of a unit load on ``dof`` of a subject, and what it acts on.
+
+    For the engine, ``dof`` is a DOF of the engine model (:func:`disturbance_load`); for a
+    model file, a DOF of the file (an index or a label of the file's DOFs): when the file was
+    reduced to modes, ``b`` is that physical load's virtual work on each retained mode
+    (:meth:`~avi_helpers.model_io.LoadedModel.load_vector`). Returns ``(b, description)``.
+    """
+    if subject.is_engine:
+        return disturbance_load(subject.system, dof), f"engine DOF {dof!r}"
+    lm = subject.loaded
+    b = lm.load_vector(dof)
+    i = lm.file_dof(dof)
+    what = f"DOF {i}" + (f" ({lm.file_dof_labels[i]!r})" if lm.file_dof_labels else "") + f" of {lm.source.name}"
+    return b, what
+
+
+def disturbance_reach(plant, w_rad):
+    """How much of the disturbance reaches the transmitted force: the largest ``|y_F / d|``
+    over ``w_rad`` relative to ``max(1, largest |y_F / u|)`` there, for a plant of
+    :func:`disturbance_plant` (0 when the load vector excites no mode that the actuator
+    and the passive stage feel)."""
+    w = np.asarray(w_rad, dtype=float)
+    hd = np.abs(freqresp(plant[0, 0], w)).max()
+    hu = np.abs(freqresp(plant[0, 1], w)).max()
+    return float(hd / max(1.0, hu))
 
 
 def disturbance_plant(system, load):

@@ -35,21 +35,122 @@ from . import weights as wt
 from .paths import DATA_DIR
 from .robustness import is_closed_loop_stable
 
-__all__ = ["SCOPES", "DesignParams", "DesignOutcome", "load_design_spec", "spec_40",
+__all__ = ["SCOPES", "DEFAULT_SPEC_FILE", "DesignParams", "DesignOutcome", "load_design_spec",
+           "check_design_spec", "spec_40", "paper_spec_40",
            "scope_key", "paper_design", "design_inputs", "design_key", "sensor_cases"]
 
 #: Names of the search scopes of ``data/design_spec.json`` (``searches.spec40``).
 SCOPES = ("default", "full", "quick")
 
 
-def load_design_spec(spec_file="design_spec.json"):
-    """The parsed specification file (a file name in ``data/``, or an absolute path)."""
+#: The shipped specification file: the shape every specification file must have.
+DEFAULT_SPEC_FILE = "design_spec.json"
+
+
+def load_design_spec(spec_file=DEFAULT_SPEC_FILE):
+    """The parsed specification file (a file name in ``data/``, or an absolute path; None is
+    the shipped ``design_spec.json``), checked by :func:`check_design_spec`."""
     from pathlib import Path
 
+    if spec_file is None:
+        spec_file = DEFAULT_SPEC_FILE
+    if not isinstance(spec_file, (str, Path)) or not str(spec_file).strip():
+        raise ValueError(f"spec_file must be a file name in data/ or a path, got {spec_file!r}")
     path = Path(spec_file) if Path(spec_file).is_absolute() else DATA_DIR / spec_file
     if not path.is_file():
         raise FileNotFoundError(f"specification file {spec_file!r} not found (looked for {path})")
-    return json.loads(path.read_text())
+    try:
+        spec = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"specification file {path} is not valid JSON: {exc}") from None
+    return check_design_spec(spec, str(path))
+
+
+def _is_doc(key):
+    return key.startswith("_") or key.endswith("note") or key in ("source", "about")
+
+
+def _spec_leaves(tree, path=()):
+    """``(path, value)`` of every leaf of a specification below its documentation keys."""
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            if not _is_doc(k):
+                yield from _spec_leaves(v, path + (k,))
+    else:
+        yield path, tree
+
+
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
+
+
+def _is_int(x):
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def check_design_spec(spec, source="the specification"):
+    """``spec`` if it has every entry of the shipped ``data/design_spec.json`` with a value of
+    the same kind, else a ValueError naming the first entry that is missing or wrong.
+
+    Kinds: an integer where the shipped file has one (orders, numbers of points), a finite
+    number where it has a number, a list of such where it has a list, text where it has
+    text. Entries the shipped file does not have are allowed; documentation entries
+    (``_about``, ``*note``, ``source``) are not checked. Besides: every frequency band
+    ``[lo, hi]`` must have ``0 < lo < hi``, the evaluation grid ``0 < f_min_hz < f_max_hz``
+    and ``n_freq >= 2``, every number of the weights (``weights_base``, ``elliptic``) must be
+    positive,
+    ``synthesis.gamma_factor >= 1`` and ``0 < synthesis.rtol < 1``.
+    """
+    if not isinstance(spec, dict):
+        raise ValueError(f"{source}: a specification is a JSON object, got {type(spec).__name__}")
+    shipped = json.loads((DATA_DIR / DEFAULT_SPEC_FILE).read_text())
+    for path, ref in _spec_leaves(shipped):
+        name = ".".join(path)
+        node = spec
+        for i, k in enumerate(path):
+            if not isinstance(node, dict) or k not in node:
+                raise ValueError(f"{source}: entry {'.'.join(path[:i + 1])!r} is missing "
+                                 f"(needed for {name!r})")
+            node = node[k]
+        if isinstance(ref, list):
+            kinds = {_is_int(x) for x in ref if not isinstance(x, (str, list, dict))}
+            ints = kinds == {True}
+            ok = isinstance(node, list) and all(_is_int(x) if ints else _is_number(x) for x in node)
+            what = "a list of integers" if ints else "a list of finite numbers"
+        elif isinstance(ref, str):
+            ok, what = isinstance(node, str), "text"
+        elif _is_int(ref):
+            ok, what = _is_int(node), "an integer"
+        else:
+            ok, what = _is_number(node), "a finite number"
+        if not ok:
+            raise ValueError(f"{source}: {name!r} must be {what}, got {node!r}")
+    for path, v in _spec_leaves(spec):
+        name = ".".join(path)
+        if path[-1].endswith("band_hz") and isinstance(v, list):
+            if len(v) != 2 or not all(_is_number(x) for x in v) or not 0 < v[0] < v[1]:
+                raise ValueError(f"{source}: {name!r} must be a band [lo, hi] with 0 < lo < hi, got {v!r}")
+        elif path[:1] in (("weights_base",), ("elliptic",)) and _is_number(v) and not v > 0:
+            raise ValueError(f"{source}: {name!r} must be positive, got {v!r}")
+    ev = spec["evaluation"]
+    if not 0 < ev["f_min_hz"] < ev["f_max_hz"]:
+        raise ValueError(f"{source}: the evaluation grid needs 0 < f_min_hz < f_max_hz, "
+                         f"got {ev['f_min_hz']!r}, {ev['f_max_hz']!r}")
+    if ev["n_freq"] < 2:
+        raise ValueError(f"{source}: 'evaluation.n_freq' must be at least 2, got {ev['n_freq']!r}")
+    syn = spec["synthesis"]
+    if not syn["gamma_factor"] >= 1:
+        raise ValueError(f"{source}: 'synthesis.gamma_factor' must be at least 1, got {syn['gamma_factor']!r}")
+    if not 0 < syn["rtol"] < 1:
+        raise ValueError(f"{source}: 'synthesis.rtol' must be in (0, 1), got {syn['rtol']!r}")
+    return spec
+
+
+def paper_spec_40():
+    """The specifications (40) of the shipped ``data/design_spec.json``, the paper's: the
+    numbers that notebooks set beside theirs as the paper's, whatever specification file
+    a run designs to."""
+    return spec_40(load_design_spec(DEFAULT_SPEC_FILE))
 
 
 def spec_40(spec_all):

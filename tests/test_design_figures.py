@@ -127,7 +127,7 @@ def test_tables_are_readable(outcome):
     rows = [dict(sensor="force", kind="rigid", order=8, roll=(0.0, None), error="x", stable_full=False)]
     t = report.sensor_table(rows)
     assert "(0.0, None)" not in t and "| none |" in t
-    t40 = report.spec40_table(outcome.search)
+    t40 = report.spec40_table(outcome.search, SPEC)
     n_rows = sum(len(r.get("rows", [])) or 1 for r in outcome.search["runs"])
     assert len(t40.splitlines()) == 2 + n_rows
     for ln in t40.splitlines():

@@ -1,8 +1,8 @@
 """Notebook 05 runs to its end away from the paper's configuration: three engine parameter
-sets that are not the paper's (orders, Monte Carlo size, spread and seed, run-up) and a 3-DOF
-chain whose total force has a double zero at s = 0, with cheap settings. Each run must give
-Monte Carlo fractions in [0, 1] and a simulated run-up within 0.5 dB of the attenuation
-predicted from the frequency responses (see ``generality.py`` for what every run must pass)."""
+sets that are not the paper's (orders, Monte Carlo size, spread (down to +-2 %) and seed,
+run-up) and a 3-DOF chain whose total force has a double zero at s = 0, with cheap settings.
+Each run must give Monte Carlo fractions in [0, 1] and a simulated run-up within 0.5 dB of the
+attenuation predicted from the frequency responses (see ``generality.py`` for what every run must pass)."""
 
 import pytest
 
@@ -19,7 +19,7 @@ def double_zero_chain(tmp_path_factory):
 NB05_ENGINE = {
     "bst10-ctrl14": dict(design_model_order=10, controller_order=14, mc_n=12, mc_spread=0.1,
                          v_zeta_factor=1.5),
-    "bst6-ctrl10": dict(design_model_order=6, controller_order=10, mc_n=8, n_freq=2000, seed=7),
+    "bst6-ctrl10": dict(design_model_order=6, controller_order=10, mc_n=8, mc_spread=0.02, n_freq=2000, seed=7),
     "wide-spread": dict(mc_n=10, mc_spread=0.35, sweep_f_start=40.0, sweep_f_end=180.0,
                         sweep_exponent=1.0),
 }

@@ -133,3 +133,77 @@ def test_spectrum_and_band_energy():
         sim.band_energy_db(f, X, 600, 700)
     with pytest.raises(ValueError, match="1-D"):
         sim.amplitude_spectrum(np.zeros((2, 2)), fs)
+
+
+# ------------------------------------------------ the disturbance on a DOF of a model file
+
+def _physical_force_response(a, i, w):
+    """y_F per unit load on the file's DOF i, solved on the file's own matrices (u = 0)."""
+    M, K = (np.asarray(a[x].toarray() if hasattr(a[x], "toarray") else a[x], dtype=float) for x in ("M", "K"))
+    C = a.get("C")
+    C = np.zeros_like(M) if C is None else np.asarray(C.toarray() if hasattr(C, "toarray") else C, dtype=float)
+    e = np.zeros(M.shape[0])
+    e[i] = 1.0
+    x = np.linalg.solve(K - w**2 * M + 1j * w * C, e)
+    return -(a["k"] + 1j * w * a["c"]) * (np.asarray(a["q"], dtype=float) @ x)
+
+
+def test_excitation_load_of_a_reduced_file_is_the_physical_load(tmp_path):
+    """The load acts on a DOF of the file, not on a modal coordinate: the reduced model's
+    y_F / d equals the full model's at low frequency (the modes kept span it there)."""
+    from avi_helpers.model_io import save_model
+    from avi_helpers.structures import plate_isolator
+    from avi_helpers.subject import load_subject
+
+    a = plate_isolator(nx=5, ny=4)
+    path = save_model(tmp_path / "plate.npz", **a)
+    subject = load_subject(str(path), 12)
+    assert subject.loaded.reduced and subject.system.n < a["M"].shape[0]
+    for dof in (0, 5, "machine"):
+        b, what = sim.excitation_load(subject, dof)
+        i = subject.loaded.file_dof(dof)
+        assert f"DOF {i}" in what and path.name in what
+        P = sim.disturbance_plant(subject.system, b)
+        for f in (8.0, 30.0):
+            w = 2 * np.pi * f
+            ref = _physical_force_response(a, i, w)
+            assert freqresp(P[0, 0], [w])[0] == pytest.approx(ref, rel=2e-3, abs=1e-9 * abs(ref) + 1e-12)
+    with pytest.raises(ValueError, match="no DOF labelled"):
+        sim.excitation_load(subject, "no such dof")
+    with pytest.raises(ValueError, match="out of range"):
+        sim.excitation_load(subject, a["M"].shape[0])
+    with pytest.raises(ValueError, match="index or a label"):
+        sim.excitation_load(subject, 1.5)
+
+
+def test_excitation_load_after_condensation_and_on_a_massless_dof(tmp_path):
+    from avi_helpers.model_io import load_model, save_model
+
+    M = np.diag([1.0, 0.0, 2.0, 1.0])
+    K = 1e4 * np.array([[2, -1, 0, 0], [-1, 3, -1, -1], [0, -1, 2, -1], [0, -1, -1, 2.0]])
+    a = dict(M=M, K=K, C=np.diag([1.0, 0.0, 1.0, 1.0]), q=np.array([1.0, 0, -1.0, 0]),
+             v=np.array([0, 1.0, 0, 1.0]), k=1e4, c=1.0)
+    m = load_model(save_model(tmp_path / "g.npz", **a))
+    assert m.system.n == 3 and not m.reduced
+    for i in (0, 2, 3):                       # DOFs after the massless one shift by one
+        P = sim.disturbance_plant(m.system, m.load_vector(i))
+        w = 2 * np.pi * 11.0
+        assert freqresp(P[0, 0], [w])[0] == pytest.approx(_physical_force_response(a, i, w), rel=1e-9)
+    with pytest.raises(ValueError, match="massless"):
+        m.load_vector(1)
+    mr = load_model(save_model(tmp_path / "g.npz", **a), n_modes=2)
+    assert np.array_equal(mr.load_vector(1), mr.basis[1])      # reduced: the basis recovers it
+
+
+def test_disturbance_reach_is_zero_for_a_load_that_excites_nothing_the_stage_feels():
+    from avi_helpers.modal import MechanicalSystem
+
+    # DOFs 0-1: the isolator (machine, receiver); DOF 2: an oscillator hung from the ground only
+    M = np.diag([20.0, 5.0, 1.0])
+    K = np.array([[1e5, -1e5, 0], [-1e5, 1.1e6, 0], [0, 0, 4e4]])
+    C = np.array([[60.0, -60.0, 0], [-60.0, 260.0, 0], [0, 0, 2.0]])
+    s = MechanicalSystem(M, C, K, q=np.array([1.0, -1.0, 0]), v=np.array([0, 1.0, 0]), k=1e5, c=60.0)
+    w = 2 * np.pi * np.geomspace(10, 500, 100)
+    assert sim.disturbance_reach(sim.disturbance_plant(s, sim.disturbance_load(s, 2)), w) == 0.0
+    r = sim.disturbance_reach(sim.disturbance_plant(s, sim.disturbance_load(s, 0)), w)
+    assert r > 1e-3

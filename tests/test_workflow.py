@@ -8,6 +8,7 @@ content key; a changed input changes the key; the subject is not modified).
 """
 
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -153,3 +154,67 @@ def test_the_design_is_shared_through_the_cache_and_a_changed_input_recomputes_i
         assert all(np.array_equal(x, y) for x, y in zip(_mats(a.F_best), _mats(outcome.F_best)))
     assert other.params.controller_order == 8
     assert len(list(tmp_path.glob("paper_design-*.pkl"))) == 2
+
+
+def _spec_file(tmp_path, change):
+    spec = copy.deepcopy(wf.load_design_spec())
+    change(spec)
+    p = tmp_path / "spec.json"
+    p.write_text(json.dumps(spec))
+    return str(p)
+
+
+def _drop(path):
+    def change(spec):
+        node = spec
+        for k in path[:-1]:
+            node = node[k]
+        del node[path[-1]]
+    return change
+
+
+def _set(path, value):
+    def change(spec):
+        node = spec
+        for k in path[:-1]:
+            node = node[k]
+        node[path[-1]] = value
+    return change
+
+
+@pytest.mark.parametrize("change, match", [
+    (_drop(["spec_40"]), "'spec_40' is missing"),
+    (_drop(["elliptic", "W1_gain"]), "'elliptic.W1_gain' is missing"),
+    (_drop(["searches", "spec40", "quick"]), "'searches.spec40.quick' is missing"),
+    (_set(["design_model_order"], 8.0), "'design_model_order' must be an integer"),
+    (_set(["searches", "spec40", "quick", "controller_orders"], [12, 20.5]), "must be a list of integers"),
+    (_set(["spec_40", "s_band_db"], "-20"), "'spec_40.s_band_db' must be a finite number"),
+    (_set(["spec_40", "s_band_db"], True), "'spec_40.s_band_db' must be a finite number"),
+    (_set(["spec_40", "band_hz"], [200.0, 30.0]), "0 < lo < hi"),
+    (_set(["evaluation", "outband_hz"], [15.0]), "0 < lo < hi"),
+    (_set(["evaluation", "f_max_hz"], 0.5), "f_min_hz < f_max_hz"),
+    (_set(["evaluation", "n_freq"], 1), "at least 2"),
+    (_set(["elliptic", "W2_floor"], 0.0), "'elliptic.W2_floor' must be positive"),
+    (_set(["weights_base", "W1", "g_band"], -40.0), "must be positive"),
+    (_set(["synthesis", "gamma_factor"], 0.9), "gamma_factor"),
+    (_set(["synthesis", "rtol"], 0.0), "rtol"),
+    (_set(["sweep"], [1, 2]), "'sweep.W1.g_band' is missing"),
+])
+def test_a_bad_specification_file_is_refused_by_name(tmp_path, change, match):
+    path = _spec_file(tmp_path, change)
+    with pytest.raises(ValueError, match=match) as e:
+        wf.load_design_spec(path)
+    assert path in str(e.value)                      # the message names the file
+
+
+def test_specification_file_forms(tmp_path, spec_all):
+    assert wf.load_design_spec(None) == spec_all == wf.load_design_spec(wf.DEFAULT_SPEC_FILE)
+    extra = _spec_file(tmp_path, _set(["my_comment"], {"anything": [1, "x"]}))
+    assert wf.load_design_spec(extra)["my_comment"] == {"anything": [1, "x"]}   # extra entries are kept
+    (tmp_path / "broken.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        wf.load_design_spec(str(tmp_path / "broken.json"))
+    with pytest.raises(ValueError, match="spec_file"):
+        wf.load_design_spec(3)
+    with pytest.raises(ValueError, match="JSON object"):
+        wf.check_design_spec([1, 2])

@@ -64,6 +64,8 @@ class LoadedModel:
     condensed_dofs : ndarray of int
         The file's massless DOFs, condensed statically (Guyan) before the analysis (see
         the module docstring); ``system`` has the others, in the file's order.
+    file_dof_labels : list of str or None
+        The file's own DOF labels (all ``n_dof_original`` of them), if it has any.
     """
 
     system: MechanicalSystem
@@ -81,6 +83,46 @@ class LoadedModel:
     basis: np.ndarray = field(default=None, repr=False)
     condensed_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int),
                                        repr=False)
+    file_dof_labels: list = field(default=None, repr=False)
+
+    def file_dof(self, dof):
+        """The index among the file's DOFs of ``dof`` (an index of the file's DOFs, or one of
+        its labels); a ValueError names what is wrong."""
+        if isinstance(dof, str):
+            labels = list(self.file_dof_labels or [])
+            if dof not in labels:
+                raise ValueError(f"{self.source.name} has no DOF labelled {dof!r}"
+                                 + (f"; its labels begin {labels[:8]}" if labels else
+                                    "; it has no DOF labels: give an index"))
+            return labels.index(dof)
+        if isinstance(dof, (int, np.integer)) and not isinstance(dof, bool):
+            if not 0 <= int(dof) < self.n_dof_original:
+                raise ValueError(f"DOF index {dof} out of range 0..{self.n_dof_original - 1} of "
+                                 f"{self.source.name}")
+            return int(dof)
+        raise ValueError(f"a DOF of {self.source.name} is an index or a label, got {dof!r}")
+
+    def load_vector(self, dof):
+        """The generalised load on ``system``'s coordinates of a unit load on one DOF of the
+        file (an index of the file's DOFs, or one of its labels).
+
+        For a reduced model this is ``basis^T e_i`` (the load's virtual work on each mode);
+        otherwise the unit vector of that DOF among the DOFs kept. A load on a massless
+        DOF that was condensed statically is refused unless the model is reduced (whose
+        basis recovers the condensed DOFs).
+        """
+        i = self.file_dof(dof)
+        what = f"DOF {i}" + (f" ({self.file_dof_labels[i]!r})" if self.file_dof_labels else "")
+        if self.reduced:
+            b = np.asarray(self.basis[i, :], dtype=float).copy()
+        else:
+            cond = np.asarray(self.condensed_dofs, dtype=int)
+            if i in set(cond.tolist()):
+                raise ValueError(f"{what} of {self.source.name} is massless and was condensed "
+                                 "statically: put the load on a DOF that carries mass")
+            b = np.zeros(self.system.n)
+            b[i - int(np.count_nonzero(cond < i))] = 1.0
+        return b
 
     @property
     def n_condensed(self):
@@ -168,6 +210,7 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
     fmt, path, raw, where = read_model_file(Path(path))
     f = check_fields(path, raw, where)
     n_file = f["M"].shape[0]
+    file_labels = None if f.get("dof_labels") is None else [str(x) for x in f["dof_labels"]]
     sparse_in = any(sp.issparse(f.get(X)) for X in MATRICES)
     f, massless, recover = condense_massless(path, f)
     n = f["M"].shape[0]
@@ -201,7 +244,7 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
     if massless.size and rec.get("basis") is not None:
         rec["basis"] = recover(rec["basis"])
     return LoadedModel(system=system, source=path, file_format=fmt, n_dof_original=n_file,
-                       sparse=sparse_in, condensed_dofs=massless, **rec)
+                       sparse=sparse_in, condensed_dofs=massless, file_dof_labels=file_labels, **rec)
 
 
 
