@@ -131,8 +131,10 @@ def scan_eq27(printed, hsv_paper, decades=2.0, n=201):
     hsv_paper = np.asarray(hsv_paper, dtype=float)
     if hsv_paper.shape != (4,):
         raise ValueError(f"hsv_paper must hold the 4 HSVs of eq. (30), got shape {hsv_paper.shape}")
-    if not (decades > 0 and n >= 5):
-        raise ValueError(f"need decades > 0 and n >= 5, got decades={decades}, n={n}")
+    if not (np.isfinite(decades) and decades > 0):
+        raise ValueError(f"decades (notebook 02's scan_decades) must be a positive number, got {decades!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 5:
+        raise ValueError(f"n (notebook 02's scan_points) must be an integer of at least 5, got {n!r}")
     logf = np.linspace(-decades, decades, int(n))
     out = {}
     for name in EQ27_NAMES:

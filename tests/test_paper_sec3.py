@@ -48,6 +48,13 @@ def test_scan_finds_m2_as_the_best_single_reading():
     assert all(s.best_misfit > 0.1 for s in ranked[2:])
 
 
+@pytest.mark.parametrize("kw, match", [(dict(decades=0.0), "scan_decades"), (dict(decades=float("nan")), "scan_decades"),
+                                       (dict(n=4), "scan_points"), (dict(n=20.0), "scan_points")])
+def test_scan_refuses_a_bad_grid_by_the_notebook_parameter_name(kw, match):
+    with pytest.raises(ValueError, match=match):
+        scan_eq27(PAPER_EQ27, HSV30, **kw)
+
+
 def test_joint_fit_lands_on_the_m2_reading_from_the_printed_values():
     jf = joint_fit(PAPER_EQ27, HSV30, WC28, WO29)
     assert jf.params["m2"] == pytest.approx(1.0, rel=2e-3)
