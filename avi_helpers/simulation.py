@@ -29,8 +29,8 @@ import scipy.linalg as sla
 from .lti import freqresp
 from .modal import MechanicalSystem
 
-__all__ = ["disturbance_load", "excitation_load", "disturbance_reach", "disturbance_plant", "closed_loop_disturbance", "discretize_foh",
-           "simulate", "Sweep", "engine_order_sweep", "amplitude_spectrum", "band_energy_db",
+__all__ = ["disturbance_load", "excitation_load", "disturbance_reach", "disturbance_plant",
+           "closed_loop_disturbance", "discretize_foh", "simulate", "Sweep", "engine_order_sweep", "amplitude_spectrum", "band_energy_db",
            "frf_matrices"]
 
 
@@ -72,8 +72,8 @@ def excitation_load(subject, dof):
     lm = subject.loaded
     b = lm.load_vector(dof)
     i = lm.file_dof(dof)
-    what = f"DOF {i}" + (f" ({lm.file_dof_labels[i]!r})" if lm.file_dof_labels else "") + f" of {lm.source.name}"
-    return b, what
+    label = f" ({lm.file_dof_labels[i]!r})" if lm.file_dof_labels else ""
+    return b, f"DOF {i}{label} of {lm.source.name}"
 
 
 def disturbance_reach(plant, w_rad):

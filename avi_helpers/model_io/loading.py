@@ -244,7 +244,8 @@ def load_model(path, n_modes=None, f_max_hz=None, *, static_correction=True, den
     if massless.size and rec.get("basis") is not None:
         rec["basis"] = recover(rec["basis"])
     return LoadedModel(system=system, source=path, file_format=fmt, n_dof_original=n_file,
-                       sparse=sparse_in, condensed_dofs=massless, file_dof_labels=file_labels, **rec)
+                       sparse=sparse_in, condensed_dofs=massless, file_dof_labels=file_labels,
+                       **rec)
 
 
 
