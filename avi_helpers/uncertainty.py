@@ -111,6 +111,8 @@ def sample_factors(n, n_params, spread=0.2, seed=0):
     spread = float(spread)
     if not (np.isfinite(spread) and 0.0 <= spread < 1.0):
         raise ValueError(f"spread must lie in [0, 1) (a relative half-width), got {spread}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
     u = rng.uniform(-1.0, 1.0, size=(int(n), int(n_params)))
     return 1.0 + spread * u

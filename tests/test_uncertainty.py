@@ -42,7 +42,9 @@ def test_sample_factors_bounds_seed_and_zero_spread():
 
 
 @pytest.mark.parametrize("args, match", [((0, 3), "n"), ((5, 0), "n_params"), ((5, 3, 1.0), "spread"),
-                                         ((5, 3, -0.1), "spread"), ((5, 3, np.nan), "spread")])
+                                         ((5, 3, -0.1), "spread"), ((5, 3, np.nan), "spread"),
+                                         ((5, 3, 0.2, -1), "seed"), ((5, 3, 0.2, 1.5), "seed"),
+                                         ((5, 3, 0.2, None), "seed"), ((5, 3, 0.2, True), "seed")])
 def test_sample_factors_refuses_bad_input(args, match):
     with pytest.raises(ValueError, match=match):
         unc.sample_factors(*args)
