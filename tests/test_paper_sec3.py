@@ -155,7 +155,8 @@ def test_notebooks_01_02_run_on_other_parameters(tmp_path):
     runs = [dict(asymmetry=0.0, m2=10.0),                                  # symmetric receiver; eq. (27) as printed
             dict(m_machine=200.0, c_stage=1000.0, f_max=20.0, c2=0.1, k2=1.0,   # identical oscillators;
                  zeta_receiver=0.9),                                         # no pole above 50 Hz in 01
-            dict(k_stage=1.0e6, much_smaller=2.0, c1=5.0)]                 # an overdamped oscillator; factor 2 / 2 = 1 left out
+            dict(k_stage=1.0e6, much_smaller=2.0, c1=5.0,                  # an overdamped oscillator; factor 2 / 2 = 1 left out;
+                 scan_decades=0.5, scan_points=21)]                          # a scan of eq. (27) that does not reach m2 = 1
     for i, params in enumerate(runs):
         out = tmp_path / f"run{i}"
         status = reproduce.run(["01", "02"], params=params, output_dir=out, html=False, progress=False,
@@ -168,6 +169,8 @@ def test_notebooks_01_02_run_on_other_parameters(tmp_path):
         v01 = json.loads((out / "values" / "01_modal_theory.json").read_text())["values"]
         m = params.get("much_smaller", 10.0)
         assert v01["much_smaller_factors"]["reproduced"] == [x for x in (m / 2, m, 2 * m) if x > 1]
+        reached = "only m2 reaches eq. (30)" in v02["verdicts"]["eq27_misprint"]["evidence"]
+        assert reached == (params.get("scan_decades", 2.0) >= 1)      # the printed m2 is 10 kg, the reading 1 kg
         if i == 1:                            # Remark 4's numbers above 50 Hz: undefined, and said so
             assert v01["pz_force_max_rel_dist_above_50hz"]["reproduced"] is None
             assert "no pole" in v01["pz_force_max_rel_dist_above_50hz"]["note"]
