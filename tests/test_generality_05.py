@@ -21,7 +21,7 @@ NB05_ENGINE = {
                          v_zeta_factor=1.5),
     "bst6-ctrl10": dict(design_model_order=6, controller_order=10, mc_n=8, mc_spread=0.02, n_freq=2000, seed=7),
     "wide-spread": dict(mc_n=10, mc_spread=0.35, sweep_f_start=40.0, sweep_f_end=180.0,
-                        sweep_exponent=1.0),
+                        sweep_exponent=1.0, sweep_duration=0.3),        # shorter than two default fades
 }
 
 
