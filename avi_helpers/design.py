@@ -11,7 +11,9 @@ sweep with its selection rule.
 * :func:`with_without_v`: the design with the ``V`` of eq. (42) and with ``V = 1``;
 * :func:`weight_sweep`: the sweep over two gains of the shelf weights and the selection rule
   of ``data/design_spec.json`` (not used by the notebooks, whose design procedure is
-  :func:`avi_helpers.workflow.paper_design`; there for a loop of one's own).
+  :func:`avi_helpers.workflow.paper_design`; there for a loop of one's own), and
+  :func:`design_procedure`, the same with or without ``V``, with :func:`scaled` and
+  :func:`balanced_model` to prepare a loop's plants.
 
 The pieces live below this module: the weights in :mod:`avi_helpers.weights`, the generalized
 plant and the gamma iteration in :mod:`avi_helpers.synthesis`, controller reduction and the
@@ -32,6 +34,7 @@ from .progress import progress
 from .lti import (as_siso, freqresp, is_stable, lft, matrices, stable_unstable_split,
                   state_space, zeros)
 from .realization import ModalForm
+from .reduction import balanced_truncation
 from .robustness import spec_metrics
 from .synthesis import (GeneralizedPlant, SynthesisResult, check_assumptions,
                         fixed_gamma_controller, generalized_plant, pointwise_gamma_bound,
@@ -42,7 +45,7 @@ from .weights import (VWeight, band_weight, elliptic_weights, inverse_weight, lo
 __all__ = [
     # the design procedure (this module)
     "design_model", "Design", "mixed_sensitivity_design", "elliptic_design", "with_without_v",
-    "weight_sweep",
+    "weight_sweep", "design_procedure", "scaled", "balanced_model",
     # re-exported from the layers below
     "shelf", "band_weight", "VWeight", "v_weight", "lowest_modes", "inverse_weight",
     "weights_from_params", "balanced_minimal", "GeneralizedPlant", "generalized_plant",
@@ -230,3 +233,80 @@ def weight_sweep(G, spec_all, f_hz, controller_order=12, base=None, synth_kw=Non
               else min(ok, key=lambda r: r["s_band_max_db"]))
     return dict(rows=rows, designs=designs, chosen=chosen,
                 design=designs[(chosen["g_band"], chosen["g_low"])], meets_band=bool(meets))
+
+
+# ----------------------------------------------------------------------------------------------
+# The sweep's procedure applied to a loop of one's own (force or acceleration feedback)
+# ----------------------------------------------------------------------------------------------
+
+def design_procedure(G, spec_all, f_hz, controller_order=12, v=True):
+    """The weight sweep and selection rule of ``data/design_spec.json`` on the design model ``G``.
+
+    For each point of ``spec_all["sweep"]`` (``W1.g_band`` x ``W2.g_low``) the weights are
+    ``spec_all["weights_base"]`` with those two gains replaced, the controller is synthesised
+    by :func:`avi_helpers.design.mixed_sensitivity_design` (verified gamma iteration, the
+    settings of ``spec_all["synthesis"]``) and reduced to ``controller_order`` states;
+    designs whose reduced controller no longer stabilises ``G`` are dropped. The design kept
+    meets ``|S| <= spec_40.s_band_db`` over the band with the smallest worst ``|S F|`` below
+    ``spec_40.sf_low_f_hz``; if none meets the band requirement, the one with the lowest worst
+    in-band ``|S|`` is kept (and ``meets_band`` is False).
+
+    Parameters
+    ----------
+    G : control.StateSpace
+        The design model (total-force output, or a scaled acceleration output).
+    spec_all : dict
+        The parsed ``data/design_spec.json``.
+    f_hz : array_like
+        Evaluation grid (Hz) for :func:`avi_helpers.robustness.spec_metrics`.
+    controller_order : int or None
+        Order of the reduced controller (``None``: keep the full controller).
+    v : bool
+        Use the weight ``V`` of eq. (42) (``False``: ``V = 1``).
+
+    Returns
+    -------
+    dict
+        ``design`` (the kept :class:`~avi_helpers.design.Design`), ``params`` (its weights),
+        ``rows`` (one dict per sweep point: ``g_band, g_low, gamma, stable`` and the
+        metrics), ``meets_band`` (bool).
+    """
+    base = copy.deepcopy(spec_all["weights_base"])
+    if not v:
+        base["V"] = None
+    sw = weight_sweep(G, spec_all, f_hz, controller_order=controller_order, base=base)
+    return dict(design=sw["design"], params=sw["design"].params, rows=sw["rows"],
+                chosen=sw["chosen"], meets_band=sw["meets_band"])
+
+
+def scaled(sys, gain):
+    """``sys / gain`` (output scaled; used to express the acceleration output in force units)."""
+    g = float(gain)
+    if not (np.isfinite(g) and g != 0):
+        raise ValueError(f"the scaling gain must be finite and non-zero, got {gain}")
+    A, B, C, D = (np.array(m, dtype=float, ndmin=2) for m in (sys.A, sys.B, sys.C, sys.D))
+    return control.ss(A, B, C / g, D / g)
+
+
+def balanced_model(sys, order, minimal_tol=1e-9):
+    """A balanced truncation of ``sys`` to ``order`` states, computed in modal coordinates.
+
+    The real modal form (:class:`~avi_helpers.realization.ModalForm`) is well scaled where
+    the physical realisation is not (poles from 0.5 Hz to 9 kHz); a balanced minimal
+    realisation (HSVs above ``minimal_tol`` of the largest,
+    :func:`avi_helpers.design.balanced_minimal`) is then truncated
+    (:func:`avi_helpers.reduction.balanced_truncation`). ``order`` at or above the minimal
+    order returns the minimal realisation.
+
+    Returns
+    -------
+    G : control.StateSpace
+    n_min : int
+        Order of the minimal realisation.
+    """
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise ValueError(f"order must be a positive integer, got {order!r}")
+    Gm = balanced_minimal(ModalForm(sys).sys, rtol=minimal_tol)
+    if order >= Gm.nstates:
+        return Gm, Gm.nstates
+    return balanced_truncation(Gm, order=int(order)).sys, Gm.nstates

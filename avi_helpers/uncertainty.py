@@ -25,11 +25,8 @@ For each plant ``G0`` (the total-force output of eq. (8), 84 states) and each co
   mechanical model (one complex ``n x n`` solve per frequency, eq. (8)): the worst in-band
   ``|S0|`` and the peak of ``|S0|``.
 
-The last section applies the shelf-weight sweep of ``data/design_spec.json`` and its
-selection rule (:func:`design_procedure`) to any loop, with :func:`scaled` and
-:func:`balanced_model` to prepare its plants. The notebooks' own design procedure is
-:func:`avi_helpers.workflow.paper_design` (elliptic band edges, the bounded search of
-:mod:`avi_helpers.search`); the shelf sweep is there for a loop of one's own.
+The shelf-weight sweep applied to a loop of one's own (``design_procedure``, with ``scaled``
+and ``balanced_model`` to prepare its plants) is in :mod:`avi_helpers.design`.
 """
 
 from dataclasses import dataclass, field
@@ -48,7 +45,7 @@ from .realization import first_order_ss, frequency_response
 
 __all__ = ["ParameterSpec", "bushing_parameters", "sample_factors", "ParametricFamily",
            "force_frf", "closed_loop_a", "controller_matrices", "MonteCarloResult",
-           "monte_carlo", "summarise", "design_procedure", "scaled", "balanced_model"]
+           "monte_carlo", "summarise"]
 
 
 @dataclass(frozen=True)
@@ -515,88 +512,3 @@ def summarise(result, percentile=95.0):
                    f"s_peak_p{tag}_db": float(np.percentile(spk, p)) if spk.size else np.nan,
                    "min_damping_p5": float(np.percentile(result.min_damping[:, j], 5))}
     return out
-
-
-# ----------------------------------------------------------------------------------------------
-# The design procedure of Sec. 4.1, applied to a given loop (force or acceleration feedback)
-# ----------------------------------------------------------------------------------------------
-
-def design_procedure(G, spec_all, f_hz, controller_order=12, v=True):
-    """The weight sweep and selection rule of ``data/design_spec.json`` on the design model ``G``.
-
-    For each point of ``spec_all["sweep"]`` (``W1.g_band`` x ``W2.g_low``) the weights are
-    ``spec_all["weights_base"]`` with those two gains replaced, the controller is synthesised
-    by :func:`avi_helpers.design.mixed_sensitivity_design` (verified gamma iteration, the
-    settings of ``spec_all["synthesis"]``) and reduced to ``controller_order`` states;
-    designs whose reduced controller no longer stabilises ``G`` are dropped. The design kept
-    meets ``|S| <= spec_40.s_band_db`` over the band with the smallest worst ``|S F|`` below
-    ``spec_40.sf_low_f_hz``; if none meets the band requirement, the one with the lowest worst
-    in-band ``|S|`` is kept (and ``meets_band`` is False).
-
-    Parameters
-    ----------
-    G : control.StateSpace
-        The design model (total-force output, or a scaled acceleration output).
-    spec_all : dict
-        The parsed ``data/design_spec.json``.
-    f_hz : array_like
-        Evaluation grid (Hz) for :func:`avi_helpers.robustness.spec_metrics`.
-    controller_order : int or None
-        Order of the reduced controller (``None``: keep the full controller).
-    v : bool
-        Use the weight ``V`` of eq. (42) (``False``: ``V = 1``).
-
-    Returns
-    -------
-    dict
-        ``design`` (the kept :class:`~avi_helpers.design.Design`), ``params`` (its weights),
-        ``rows`` (one dict per sweep point: ``g_band, g_low, gamma, stable`` and the
-        metrics), ``meets_band`` (bool).
-    """
-    from .design import weight_sweep
-
-    base = copy.deepcopy(spec_all["weights_base"])
-    if not v:
-        base["V"] = None
-    sw = weight_sweep(G, spec_all, f_hz, controller_order=controller_order, base=base)
-    return dict(design=sw["design"], params=sw["design"].params, rows=sw["rows"],
-                chosen=sw["chosen"], meets_band=sw["meets_band"])
-
-
-def scaled(sys, gain):
-    """``sys / gain`` (output scaled; used to express the acceleration output in force units)."""
-    import control
-
-    g = float(gain)
-    if not (np.isfinite(g) and g != 0):
-        raise ValueError(f"the scaling gain must be finite and non-zero, got {gain}")
-    A, B, C, D = (np.array(m, dtype=float, ndmin=2) for m in (sys.A, sys.B, sys.C, sys.D))
-    return control.ss(A, B, C / g, D / g)
-
-
-def balanced_model(sys, order, minimal_tol=1e-9):
-    """A balanced truncation of ``sys`` to ``order`` states, computed in modal coordinates.
-
-    The real modal form (:class:`~avi_helpers.realization.ModalForm`) is well scaled where
-    the physical realisation is not (poles from 0.5 Hz to 9 kHz); a balanced minimal
-    realisation (HSVs above ``minimal_tol`` of the largest,
-    :func:`avi_helpers.design.balanced_minimal`) is then truncated
-    (:func:`avi_helpers.reduction.balanced_truncation`). ``order`` at or above the minimal
-    order returns the minimal realisation.
-
-    Returns
-    -------
-    G : control.StateSpace
-    n_min : int
-        Order of the minimal realisation.
-    """
-    from .design import balanced_minimal
-    from .realization import ModalForm
-    from .reduction import balanced_truncation
-
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
-        raise ValueError(f"order must be a positive integer, got {order!r}")
-    Gm = balanced_minimal(ModalForm(sys).sys, rtol=minimal_tol)
-    if order >= Gm.nstates:
-        return Gm, Gm.nstates
-    return balanced_truncation(Gm, order=int(order)).sys, Gm.nstates

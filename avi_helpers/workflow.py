@@ -31,6 +31,7 @@ import numpy as np
 
 from . import search as srch
 from . import design as dsn
+from .design import balanced_model, scaled
 from . import weights as wt
 from .paths import DATA_DIR
 from .robustness import is_closed_loop_stable
@@ -437,7 +438,6 @@ def sensor_cases(plants, scope, accel_ref_hz):
         and the scaled acceleration plants ``accel_rigid``, ``accel_flex``.
     """
     from .reduction import stochastic_truncation
-    from .uncertainty import balanced_model, scaled
 
     if any(plants.get(k) is None for k in ("force_flex", "force_rigid", "accel_flex", "accel_rigid")):
         raise ValueError("the sensor study needs the rigid-subframe and flexible force and acceleration plants")

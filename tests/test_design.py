@@ -344,11 +344,10 @@ def test_weight_sweep_and_its_selection_rule(G):
     """``weight_sweep`` on a two-point sweep: one verified design per point, rows whose metrics
     equal an independent evaluation of each design's loop, and the choice of the rule of
     ``data/design_spec.json`` (meet the band bound, then the smallest low-frequency |S F|);
-    ``uncertainty.design_procedure`` is the same sweep, and with ``v=False`` designs with V = 1."""
+    ``design.design_procedure`` is the same sweep, and with ``v=False`` designs with V = 1."""
     import copy
 
     from avi_helpers import robustness as rob
-    from avi_helpers import uncertainty as unc
     from avi_helpers import workflow as wf
 
     spec_all = copy.deepcopy(wf.load_design_spec())
@@ -374,9 +373,9 @@ def test_weight_sweep_and_its_selection_rule(G):
     # the larger band gain asks for more attenuation in the band, and gets it
     assert sw["rows"][1]["s_band_max_db"] < sw["rows"][0]["s_band_max_db"]
 
-    same = unc.design_procedure(G, spec_all, f, controller_order=None)
+    same = d.design_procedure(G, spec_all, f, controller_order=None)
     assert same["chosen"]["gamma"] == sw["chosen"]["gamma"] and not np.isscalar(same["design"].V)
-    no_v = unc.design_procedure(G, spec_all, f, controller_order=None, v=False)
+    no_v = d.design_procedure(G, spec_all, f, controller_order=None, v=False)
     assert no_v["design"].params["V"] is None and np.isscalar(no_v["design"].V) and no_v["design"].V == 1.0
     assert len(no_v["rows"]) == 2
 

@@ -6,6 +6,7 @@ import control
 import numpy as np
 import pytest
 
+from avi_helpers import design as dsn
 from avi_helpers import robustness as rob
 from avi_helpers import uncertainty as unc
 from avi_helpers.lti import freqresp
@@ -154,15 +155,15 @@ def test_summarise_refuses_bad_percentile(family, controllers):
 
 def test_balanced_model_and_scaling(family):
     G = first_order_ss(family.nominal.system, "accel")
-    Gm, n_min = unc.balanced_model(G, 10 ** 3)
+    Gm, n_min = dsn.balanced_model(G, 10 ** 3)
     w = 2 * np.pi * np.geomspace(1, 1000, 40)
     assert Gm.nstates == n_min <= G.nstates
     assert np.abs(freqresp(Gm, w) - freqresp(G, w)).max() <= 1e-6 * np.abs(freqresp(G, w)).max()
-    G8, _ = unc.balanced_model(G, 8)
+    G8, _ = dsn.balanced_model(G, 8)
     assert G8.nstates == 8
-    h = freqresp(unc.scaled(G, 4.0), w)
+    h = freqresp(dsn.scaled(G, 4.0), w)
     assert np.allclose(h, freqresp(G, w) / 4.0)
     with pytest.raises(ValueError, match="gain"):
-        unc.scaled(G, 0.0)
+        dsn.scaled(G, 0.0)
     with pytest.raises(ValueError, match="order"):
-        unc.balanced_model(G, 0)
+        dsn.balanced_model(G, 0)
