@@ -310,6 +310,11 @@ def engine_order_sweep(fs, f_start, f_end, duration, amplitude=100.0, f_ref=100.
     if not (T > 0 and 0 <= fade < T / 2 and tail >= 0):
         raise ValueError(f"need duration > 0, 0 <= fade < duration/2, tail >= 0; got "
                          f"{T}, {fade}, {tail}")
+    for name, x in (("amplitude", amplitude), ("f_ref", f_ref)):
+        if not (np.isfinite(x) and x > 0):
+            raise ValueError(f"{name} must be positive and finite (a zero run-up excites nothing), got {x!r}")
+    if not np.isfinite(exponent):
+        raise ValueError(f"exponent must be finite, got {exponent!r}")
     n_on = int(round(T * fs)) + 1
     n_tail = int(round(tail * fs))
     t = np.arange(n_on + n_tail) / fs

@@ -117,6 +117,10 @@ def test_engine_order_sweep_law():
         sim.engine_order_sweep(300.0, 20.0, 200.0, 1.0)
     with pytest.raises(ValueError, match="f_start"):
         sim.engine_order_sweep(2000.0, 200.0, 20.0, 1.0)
+    for kw, match in ((dict(amplitude=0.0), "amplitude"), (dict(amplitude=np.nan), "amplitude"),
+                      (dict(f_ref=-1.0), "f_ref"), (dict(exponent=np.inf), "exponent")):
+        with pytest.raises(ValueError, match=match):
+            sim.engine_order_sweep(2000.0, 20.0, 200.0, 1.0, **kw)
 
 
 def test_spectrum_and_band_energy():
