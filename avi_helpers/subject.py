@@ -131,7 +131,7 @@ def load_subject(model_path=None, n_modes=None, params=None, n_flex=24, use_cach
         (:func:`~avi_helpers.model_io.resolve_model_path`). None: the built-in engine model.
     n_modes : int, optional
         Modes kept when loading a model file (None: the loader's default: no reduction up
-        to 500 DOFs, 40 modes above). Ignored for the engine.
+        to 500 DOFs, 40 modes above). Ignored for the engine, with a warning.
     params : dict, optional
         The engine's documented parameter tree (default: ``data/engine_parameters.json``).
         Ignored for a model file.
@@ -155,6 +155,11 @@ def load_subject(model_path=None, n_modes=None, params=None, n_flex=24, use_cach
     from .cache import cached
 
     path = resolve_model_path(model_path)
+    if path is None and n_modes is not None:
+        import warnings
+
+        warnings.warn(f"n_modes = {n_modes!r} applies to model files only: the engine model is built "
+                      f"with n_flex = {n_flex} flexible subframe modes", UserWarning, stacklevel=2)
     if path is None:
         from .engine import load_parameters
         params = load_parameters() if params is None else params

@@ -33,6 +33,9 @@ def test_engine_subject_equals_engine_plants():
     assert s.design_source is s.plants["force_rigid"]
     assert s.n_states == 84 and s.rigid_system.n == 18
     assert s.engine_model.system is s.system and s.loaded is None
+    with pytest.warns(UserWarning, match="n_modes = 10 applies to model files only"):
+        s10 = load_subject(None, 10)                 # the engine ignores n_modes, and says so
+    assert same_ss(s10.plants["force_flex"], ref["force_flex"])
 
 
 def test_example_subject_equals_model_plants():
