@@ -37,7 +37,7 @@ from .paths import DATA_DIR
 from .robustness import is_closed_loop_stable
 
 __all__ = ["SCOPES", "DEFAULT_SPEC_FILE", "DesignParams", "DesignOutcome", "load_design_spec",
-           "check_design_spec", "spec_40", "paper_spec_40",
+           "check_design_spec", "is_paper_spec", "spec_40", "paper_spec_40",
            "scope_key", "paper_design", "design_inputs", "design_key", "sensor_cases"]
 
 #: Names of the search scopes of ``data/design_spec.json`` (``searches.spec40``).
@@ -152,6 +152,12 @@ def paper_spec_40():
     numbers that notebooks set beside theirs as the paper's, whatever specification file
     a run designs to."""
     return spec_40(load_design_spec(DEFAULT_SPEC_FILE))
+
+
+def is_paper_spec(spec_all):
+    """Whether ``spec_all`` is the shipped specification file, the paper's (40) with the
+    weights and search scopes of this project (its content, not its name)."""
+    return spec_all == load_design_spec(DEFAULT_SPEC_FILE)
 
 
 def spec_40(spec_all):

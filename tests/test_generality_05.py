@@ -16,12 +16,31 @@ def double_zero_chain(tmp_path_factory):
     return write_double_zero_chain(tmp_path_factory.mktemp("model"))
 
 
+#: Stands for a specification file written by the test: (40) asks for -40 dB over 60-400 Hz, so
+#: the paper's claims (asserted only for the paper's design) would not hold.
+HARD_SPEC = "<hard specification>"
+
+
+def _hard_spec(folder):
+    import json
+
+    from avi_helpers import workflow as wf
+
+    spec = wf.load_design_spec()
+    spec["spec_40"].update(band_hz=[60.0, 400.0], s_band_db=-40.0)
+    spec["evaluation"]["outband_hz"] = [30.0, 800.0]
+    path = folder / "hard_spec.json"
+    path.write_text(json.dumps(spec))
+    return str(path)
+
+
 NB05_ENGINE = {
     "bst10-ctrl14": dict(design_model_order=10, controller_order=14, mc_n=12, mc_spread=0.1,
                          v_zeta_factor=1.5),
     "bst6-ctrl10": dict(design_model_order=6, controller_order=10, mc_n=8, mc_spread=0.02, n_freq=2000, seed=7),
     "wide-spread": dict(mc_n=10, mc_spread=0.35, sweep_f_start=40.0, sweep_f_end=180.0,
-                        sweep_exponent=1.0, sweep_duration=0.3),        # shorter than two default fades
+                        sweep_exponent=1.0, sweep_duration=0.3,         # shorter than two default fades
+                        spec_file=HARD_SPEC),                           # (40) at -40 dB over 60-400 Hz
 }
 
 
@@ -37,7 +56,12 @@ def _check_05(v, params, engine=True):
 
 @pytest.mark.parametrize("params", NB05_ENGINE.values(), ids=NB05_ENGINE.keys())
 def test_05_engine_non_paper_parameters(tmp_path, params):
+    if params.get("spec_file") == HARD_SPEC:
+        params = dict(params, spec_file=_hard_spec(tmp_path))
     data, v, _ = run_notebook(tmp_path, "05", dict(CHEAP_05, **params))
+    if "spec_file" in params:       # the paper's numbers beside ours are the paper's, not the file's
+        assert data["values"]["tf_attenuation_db"]["paper"] == -20.0
+        assert "60-400 Hz" in data["values"]["dz_band_max_pct"]["note"]
     assert isinstance(v["accel_rigid_stabilises"], bool)
     assert v["accel_search_scope"].startswith("quick")
     _check_05(v, params)

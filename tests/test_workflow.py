@@ -211,6 +211,10 @@ def test_specification_file_forms(tmp_path, spec_all):
     assert wf.load_design_spec(None) == spec_all == wf.load_design_spec(wf.DEFAULT_SPEC_FILE)
     extra = _spec_file(tmp_path, _set(["my_comment"], {"anything": [1, "x"]}))
     assert wf.load_design_spec(extra)["my_comment"] == {"anything": [1, "x"]}   # extra entries are kept
+    (tmp_path / "copy").mkdir()
+    same = _spec_file(tmp_path / "copy", lambda spec: None)                       # a copy elsewhere
+    assert wf.is_paper_spec(wf.load_design_spec(same)) and not wf.is_paper_spec(wf.load_design_spec(extra))
+    assert wf.paper_spec_40() == wf.spec_40(spec_all)
     (tmp_path / "broken.json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
         wf.load_design_spec(str(tmp_path / "broken.json"))
