@@ -70,10 +70,7 @@ def excitation_load(subject, dof):
     if subject.is_engine:
         return disturbance_load(subject.system, dof), f"engine DOF {dof!r}"
     lm = subject.loaded
-    b = lm.load_vector(dof)
-    i = lm.file_dof(dof)
-    label = f" ({lm.file_dof_labels[i]!r})" if lm.file_dof_labels else ""
-    return b, f"DOF {i}{label} of {lm.source.name}"
+    return lm.load_vector(dof), f"{lm.dof_name(lm.file_dof(dof))} of {lm.source.name}"
 
 
 def disturbance_reach(plant, w_rad):

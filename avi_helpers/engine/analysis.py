@@ -197,6 +197,17 @@ def actuator_positions(params):
     return sorted(float(y) for y in nodes[on, 1])
 
 
+def _check_positions(params, ys):
+    """A ValueError listing the allowed positions unless every ``y`` is one of them."""
+    allowed = actuator_positions(params)
+    bad = [y for y in ys if not any(abs(float(y) - a) < 1e-9 for a in allowed)]
+    if bad:
+        what = (f"B1 position y = {bad[0]!r} m is not a node" if len(ys) == 1 else
+                f"B1 positions {bad} (m) are not nodes")
+        raise ValueError(f"{what} of the rear cross member; the nodes are at y = "
+                         + ", ".join(f"{a:.4g}" for a in allowed) + " m")
+
+
 def move_actuator(params, y):
     """Parameters with B1 (and the torque-rod, kept parallel) moved sideways to ``y`` (m).
 
@@ -205,10 +216,7 @@ def move_actuator(params, y):
     moves with it, so the rod keeps its direction.
     """
     pv = plain(params)
-    allowed = actuator_positions(params)
-    if not any(abs(float(y) - a) < 1e-9 for a in allowed):
-        raise ValueError(f"B1 position y = {y!r} m is not a node of the rear cross member; "
-                         "the nodes are at y = " + ", ".join(f"{a:.4g}" for a in allowed) + " m")
+    _check_positions(params, [y])
     p = copy.deepcopy(params)
     b1 = list(pv["bushings"]["B1"]["point"])
     b2 = list(pv["bushings"]["B2"]["point"])
@@ -232,11 +240,7 @@ def flex_rigid_sweep(params, ys, dampings, f_hz, band=(20.0, 1000.0)):
         ``"force"``, ``"accel"``: arrays of shape ``(len(ys), len(dampings))`` of
         ``max |H_flex - H_rigid| / |H_flex|`` over ``band``.
     """
-    allowed = actuator_positions(params)
-    bad = [y for y in ys if not any(abs(float(y) - a) < 1e-9 for a in allowed)]
-    if bad:
-        raise ValueError(f"B1 positions {bad} (m) are not nodes of the rear cross member; the nodes "
-                         "are at y = " + ", ".join(f"{a:.4g}" for a in allowed) + " m")
+    _check_positions(params, ys)
     shape = (len(ys), len(dampings))
     inputs = {"params": params, "ys": list(ys), "dampings": list(dampings),
               "f_hz": np.asarray(f_hz, dtype=float), "band": list(band)}

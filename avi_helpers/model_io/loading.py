@@ -102,6 +102,10 @@ class LoadedModel:
             return int(dof)
         raise ValueError(f"a DOF of {self.source.name} is an index or a label, got {dof!r}")
 
+    def dof_name(self, i):
+        """``"DOF i ('label')"`` for the file's DOF ``i`` (without the label if the file has none)."""
+        return f"DOF {i}" + (f" ({self.file_dof_labels[i]!r})" if self.file_dof_labels else "")
+
     def load_vector(self, dof):
         """The generalised load on ``system``'s coordinates of a unit load on one DOF of the
         file (an index of the file's DOFs, or one of its labels).
@@ -112,13 +116,12 @@ class LoadedModel:
         basis recovers the condensed DOFs).
         """
         i = self.file_dof(dof)
-        what = f"DOF {i}" + (f" ({self.file_dof_labels[i]!r})" if self.file_dof_labels else "")
         if self.reduced:
             b = np.asarray(self.basis[i, :], dtype=float).copy()
         else:
             cond = np.asarray(self.condensed_dofs, dtype=int)
             if i in set(cond.tolist()):
-                raise ValueError(f"{what} of {self.source.name} is massless and was condensed "
+                raise ValueError(f"{self.dof_name(i)} of {self.source.name} is massless and was condensed "
                                  "statically: put the load on a DOF that carries mass")
             b = np.zeros(self.system.n)
             b[i - int(np.count_nonzero(cond < i))] = 1.0
