@@ -240,7 +240,8 @@ def test_rigid_body_without_stage(tmp_path):
             r"K has 1 rigid-body \(zero-frequency\) mode\(s\) and there is no passive stage")
     d.update(k=1.0e4, c=10.0)                   # with a passive stage it is accepted
     lm = load_model(write_npz(tmp_path / "free_stage.npz", d))
-    assert lm.n_rigid == 1
+    # and the rigid-body mode, which the actuator between masses 0 and 1 cannot move, removed
+    assert lm.n_rigid == 0 and lm.n_rigid_removed == 1 and lm.system.n == 5
 
 
 def test_q_orthogonal_to_every_retained_mode(tmp_path):
@@ -291,9 +292,69 @@ def test_sparse_checks(tmp_path):
 def test_sparse_rigid_body(tmp_path):
     d = chain(600)
     lm = load_model(save_model(tmp_path / "free.npz", **d), n_modes=10, dense_max=0)
-    assert lm.n_rigid == 1 and lm.system.K[0, 0] == 0.0
+    # the lowest of the 10 modes is the rigid-body one, which the actuator cannot move: removed
+    assert lm.n_rigid == 0 and lm.n_rigid_removed == 1 and lm.n_modes == 9
+    assert np.all(np.diag(lm.system.K) > 0) and lm.basis.shape == (600, 10)   # + static correction
     refused(save_model(tmp_path / "free0.npz", **dict(d, k=0.0, c=0.0)),
             r"rigid-body .* no passive stage", n_modes=10, dense_max=0)
+
+
+def _physical_frf(d, w):
+    """H_1 and H_2 of eqs. (8), (10) by a solve of eq. (1) on the file's own matrices."""
+    M, K, C = (np.asarray(d[x].toarray() if sp.issparse(d[x]) else d[x], float) for x in "MKC")
+    q, v = np.asarray(d["q"], float), np.asarray(d["v"], float)
+    x = np.array([np.linalg.solve(K - wk**2 * M + 1j * wk * C, q) for wk in w])
+    return 1 - (d["k"] + 1j * w * d["c"]) * (x @ q), -(w**2) * (x @ v)
+
+
+def free_chain(n=8):
+    """A free-free chain (one rigid-body mode), stiffness-proportional damping (none on the
+    rigid-body motion), the actuator between masses 0 and 1."""
+    d = chain(n)
+    K = d["K"].toarray()
+    d.update(M=np.diag(np.linspace(1.0, 3.0, n)), K=K, C=2e-4 * K, zeta=None)
+    return d
+
+
+@pytest.mark.parametrize("how", ["unreduced", "dense reduced", "sparse reduced"])
+def test_free_structure_rigid_mode_removed_exactly(tmp_path, how):
+    from avi_helpers.model_io import model_plants
+    n = 8 if how != "sparse reduced" else 60
+    d = free_chain(n)
+    kw = {"unreduced": {}, "dense reduced": {"n_modes": 6},
+          "sparse reduced": {"n_modes": 12, "dense_max": 0}}[how]
+    lm = load_model(save_model(tmp_path / "free.npz", **d), **kw)
+    assert lm.n_rigid == 0 and lm.n_rigid_removed == 1 and lm.reduced
+    assert lm.n_modes == (n - 1 if how == "unreduced" else kw["n_modes"] - 1)
+    assert "rigid-body mode(s) that the actuator cannot move removed" in lm.describe()
+    plants = model_plants(lm)                   # no pole at s = 0 is left to refuse
+    f_top = lm.f_max_hz
+    w = 2 * np.pi * np.array([0.05, 0.3, 1.0]) * (f_top if how == "unreduced" else f_top / 4)
+    H1, H2 = _physical_frf(d, w)
+    tol = 1e-9 if how == "unreduced" else 1e-2   # exact, or within the reduction's error
+    assert np.allclose(frequency_response(plants["force"], w), H1, rtol=tol, atol=0)
+    assert np.allclose(frequency_response(plants["accel"], w), H2, rtol=tol, atol=0)
+    # a unit load on a DOF acts through the flexible modes (the rigid-body part is dropped)
+    assert np.allclose(lm.load_vector(n - 1), lm.basis[n - 1])
+
+
+def test_free_structure_rigid_modes_kept_when_something_sees_them(tmp_path):
+    from avi_helpers.model_io import model_plants
+    d = free_chain()
+    q = np.zeros(8)
+    q[0] = 1.0                                  # the actuator pushes the structure as a whole
+    lm = load_model(write_npz(tmp_path / "push.npz", dict(d, q=q)))
+    assert lm.n_rigid == 1 and lm.n_rigid_removed == 0 and not lm.reduced
+    with pytest.raises(ModelFileError, match=r"1 rigid-body .* the actuator does work on them"):
+        model_plants(lm)
+    C = d["C"] + 0.5 * np.eye(8)                 # a damper on the rigid-body motion
+    lm = load_model(write_npz(tmp_path / "damped.npz", dict(d, C=C)))
+    assert lm.n_rigid == 1 and lm.n_rigid_removed == 0
+    with pytest.raises(ModelFileError, match=r"C acts on them"):
+        model_plants(lm)
+    # a sensor of the total momentum's rate sees only the rigid-body motion: refused
+    refused(write_npz(tmp_path / "momentum.npz", dict(d, v=d["M"] @ np.ones(8))),
+            r"v sees only the rigid-body modes")
 
 
 def test_csr_components(tmp_path):

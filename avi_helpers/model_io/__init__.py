@@ -79,6 +79,14 @@ model then describes an isolator, and the rigid-body integrators make the plant 
 the norms and the design), and, for a reduced model, ``q`` or ``v`` orthogonal to every
 retained mode (the actuator, or the sensor, would see none of the analysed dynamics).
 
+Free structures. Rigid-body modes on which the actuator does no work (``q^T phi = 0``, an
+actuator between two parts of the structure) and on which the damping does not act
+(``C phi = 0``; modal damping never does) are seen by no transfer function from the
+actuator: they are removed exactly, and the model is returned in the coordinates of the
+modes kept (``LoadedModel.n_rigid_removed``; all the flexible modes unless a reduction is
+asked for). Rigid-body modes that the actuator moves or ``C`` damps are kept, and
+:func:`model_plants` refuses their poles at ``s = 0`` with the reason.
+
 Large models and modal reduction
 --------------------------------
 Models with at most ``dense_max`` DOFs (default 500) are checked with dense LAPACK and

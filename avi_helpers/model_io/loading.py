@@ -7,9 +7,10 @@ import os
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..modal import MechanicalSystem
+from ..modal import MechanicalSystem, zero_frequency_tol
 from ..paths import REPO_ROOT
 from ..realization import first_order_ss, frequency_response
 from .checks import MATRICES, ModelFileError, check_fields
@@ -53,6 +54,11 @@ class LoadedModel:
         Frequency of that pseudo-mode (Hz).
     n_rigid : int
         Zero-frequency (rigid-body) modes among the retained ones.
+    n_rigid_removed : int
+        Rigid-body modes of a free structure removed exactly because no transfer function
+        from the actuator sees them (the actuator does no work on them and the damping does
+        not act on them); ``system`` is then in modal coordinates (``reduced``), with every
+        flexible mode kept unless a reduction was asked for.
     damping : {"C", "zeta", "none"}
         Where the damping came from.
     sparse : bool
@@ -78,6 +84,7 @@ class LoadedModel:
     static_correction: bool = False
     f_correction_hz: float = None
     n_rigid: int = 0
+    n_rigid_removed: int = 0
     damping: str = "none"
     sparse: bool = False
     basis: np.ndarray = field(default=None, repr=False)
@@ -141,11 +148,17 @@ class LoadedModel:
         """A one-line summary, e.g. for a notebook's figure captions."""
         if not self.reduced:
             how = f"{self.n_dof_original} DOFs (not reduced)"
+        elif self.n_modes + self.n_rigid_removed == self.n_dof_original - self.n_condensed:
+            how = (f"{self.n_dof_original} DOFs in modal coordinates (every flexible mode "
+                   f"kept: {self.n_modes}, up to {self.f_max_hz:.4g} Hz)")
         else:
             how = (f"{self.n_dof_original} DOFs reduced to {self.n_modes} modes up to "
                    f"{self.f_max_hz:.4g} Hz")
             if self.static_correction:
                 how += f" + static correction ({self.f_correction_hz:.4g} Hz)"
+        if self.n_rigid_removed:
+            how += (f"; {self.n_rigid_removed} rigid-body mode(s) that the actuator cannot move "
+                    "removed (exact)")
         if self.n_condensed:
             how += f"; {self.n_condensed} massless DOF(s) condensed statically"
         return f"{self.name} ({self.source.name}): {how}"
@@ -276,6 +289,21 @@ def model_plants(model, outputs=("force", "accel")):
     """
     if not isinstance(model, LoadedModel):
         raise ValueError(f"expected a LoadedModel, got {type(model).__name__}")
+    if model.n_rigid:
+        # poles at s = 0, whatever round-off makes of them (a double root splits into
+        # +-1e-6 i with a real part that can look like damping)
+        sysm = model.system
+        lam, Phi = sla.eigh(sysm.K, sysm.M)
+        R = Phi[:, lam <= zero_frequency_tol(max(abs(lam).max(), np.finfo(float).tiny), lam.size)]
+        why = ("the actuator does work on them (q^T phi is not 0: it pushes the structure as a "
+               "whole)" if np.linalg.norm(R.T @ sysm.q) > 1e-8 * np.linalg.norm(Phi.T @ sysm.q)
+               else "C acts on them (a damper on the rigid-body motion)")
+        raise ModelFileError(model.source, f"K has {model.n_rigid} rigid-body (zero-frequency) "
+                                           f"mode(s) and {why}, so the plants have poles at "
+                                           "s = 0, unsuitable for the H-infinity norms, Gramians "
+                                           "and the design; support the structure (rigid-body "
+                                           "modes that nothing acts on or damps are removed "
+                                           "exactly)")
     plants = {}
     for out in outputs:
         G = first_order_ss(model.system, out)

@@ -22,6 +22,8 @@ _ORTHO_RTOL = 1e-8        # "orthogonal to every retained mode"
 
 _MAX_MODES = 400          # most modes a reduction may keep
 
+_RIGID_RTOL = 1e-8        # "q does no work on the rigid-body modes, C does not act on them"
+
 
 
 def _normalise_signs(T):
@@ -29,6 +31,43 @@ def _normalise_signs(T):
     s = np.sign(T[idx, np.arange(T.shape[1])])
     s[s == 0] = 1.0
     return T * s
+
+
+
+def _free_rigid_modes(lam, T, q, Cm):
+    """The rigid-body columns of an M-orthonormal modal basis ``T`` (``lam == 0``) that no
+    transfer function from the actuator sees, as a boolean mask (all False if there are none).
+
+    They can be removed exactly when the actuator does no work on any of them
+    (``T_r^T q = 0``, an actuator acting between two parts of a free structure) and the
+    damping does not act on them (``T^T C T_r = 0``; modal damping never does): their
+    coordinates then obey ``eta_r'' = 0`` with no input and no coupling, so they stay at rest,
+    and neither ``q^T x`` (eq. (8)) nor ``v^T x''`` (eq. (10)) contains them. Otherwise
+    (the actuator pushes the structure as a whole, or a damper acts on its rigid motion)
+    none is removed, and :func:`~avi_helpers.model_io.model_plants` refuses the plant's poles
+    at ``s = 0``.
+    """
+    rigid = np.asarray(lam) == 0.0
+    if not rigid.any():
+        return rigid
+    qm = T.T @ q
+    if np.linalg.norm(qm[rigid]) > _RIGID_RTOL * np.linalg.norm(qm):
+        return np.zeros_like(rigid)
+    if Cm is not None and np.abs(Cm[:, rigid]).max() > _RIGID_RTOL * np.abs(Cm).max():
+        return np.zeros_like(rigid)
+    return rigid
+
+
+
+def _sensor_sees_a_mode(path, v_modal, v, M_or_solve):
+    """Refuse a sensor that sees only the removed rigid-body modes (``v_modal`` the sensor on
+    the modes kept; ``M_or_solve`` the mass matrix or ``b -> M^-1 b``)."""
+    Minv_v = M_or_solve(v) if callable(M_or_solve) else sla.solve(M_or_solve, v, assume_a="pos")
+    full = float(np.sqrt(max(v @ Minv_v, 0.0)))
+    if not np.linalg.norm(v_modal) > _ORTHO_RTOL * full:
+        raise ModelFileError(path, "v sees only the rigid-body modes, which the actuator cannot "
+                                   "move (they are removed): the sensor sees none of the modes "
+                                   "the actuator drives; check the vector", "v")
 
 
 
@@ -80,14 +119,21 @@ def _reduce(path, f, lam, Phi, lam_max, solve_shift, solve_M, static_correction)
     else:
         Cr = np.zeros((nr, nr))
         damping = "none"
-    labels = [f"mode {i + 1} ({w / (2 * np.pi):.4g} Hz)" for i, w in enumerate(omega[:m])]
+    free = _free_rigid_modes(lam_r, T, q, Cr)
+    keep = ~free
+    T, lam_r, omega, Cr = T[:, keep], lam_r[keep], omega[keep], Cr[np.ix_(keep, keep)]
+    if free.any():
+        _sensor_sees_a_mode(path, T.T @ v, v, solve_M)
+    n_free = int(free.sum())
+    m_kept = m - n_free
+    labels = [f"mode {i + 1} ({w / (2 * np.pi):.4g} Hz)" for i, w in enumerate(omega[:m_kept])]
     if corrected:
         labels.append(f"static correction ({omega[-1] / (2 * np.pi):.4g} Hz)")
-    arrays = dict(M=np.eye(nr), C=Cr, K=np.diag(lam_r), q=T.T @ q, v=T.T @ v,
+    arrays = dict(M=np.eye(T.shape[1]), C=Cr, K=np.diag(lam_r), q=T.T @ q, v=T.T @ v,
                   dof_labels=labels)
-    rec = dict(reduced=True, n_modes=m, f_max_hz=f_top, static_correction=corrected,
+    rec = dict(reduced=True, n_modes=m_kept, f_max_hz=f_top, static_correction=corrected,
                f_correction_hz=float(omega[-1] / (2 * np.pi)) if corrected else None,
-               n_rigid=n_rigid, damping=damping, basis=T)
+               n_rigid=n_rigid - n_free, n_rigid_removed=n_free, damping=damping, basis=T)
     return arrays, rec
 
 
@@ -129,8 +175,24 @@ def reduce_dense(path, f, n_modes, f_max_hz, static_correction):
             damping = "none"
         else:
             damping = "C"
+        f_top = float(np.sqrt(lam_z.max()) / (2 * np.pi))
+        Cm = Phi.T @ C @ Phi
+        free = _free_rigid_modes(lam_z, Phi, f["q"], Cm)
+        if free.any():
+            # an exact change to the coordinates of the flexible modes (all of them kept)
+            keep = ~free
+            T = _normalise_signs(Phi[:, keep])
+            Cr = T.T @ C @ T
+            arrays = dict(M=np.eye(T.shape[1]), C=0.5 * (Cr + Cr.T), K=np.diag(lam_z[keep]),
+                          q=T.T @ f["q"], v=T.T @ f["v"],
+                          dof_labels=[f"mode {i + 1} ({np.sqrt(x) / (2 * np.pi):.4g} Hz)"
+                                      for i, x in enumerate(lam_z[keep])])
+            _sensor_sees_a_mode(path, arrays["v"], f["v"], M)
+            rec = dict(reduced=True, n_modes=int(keep.sum()), f_max_hz=f_top,
+                       n_rigid=0, n_rigid_removed=int(free.sum()), damping=damping, basis=T)
+            return arrays, rec
         arrays = dict(M=M, C=C, K=K, q=f["q"], v=f["v"], dof_labels=f["dof_labels"])
-        rec = dict(reduced=False, n_modes=n, f_max_hz=float(np.sqrt(lam_z.max()) / (2 * np.pi)),
+        rec = dict(reduced=False, n_modes=n, f_max_hz=f_top,
                    n_rigid=int(np.count_nonzero(lam_z == 0)), damping=damping)
         return arrays, rec
     if f_max_hz is not None:
@@ -145,7 +207,7 @@ def reduce_dense(path, f, n_modes, f_max_hz, static_correction):
     f = dict(f, M=M, K=K, C=C)
     arrays, rec = _reduce(path, f, lam[:m], Phi, lam_max, lambda b: sla.cho_solve(cK, b),
                           lambda b: sla.cho_solve(cM, b), static_correction)
-    _no_stage_check(path, rec["n_rigid"], f)
+    _no_stage_check(path, rec["n_rigid"] + rec["n_rigid_removed"], f)
     return arrays, rec
 
 
@@ -258,7 +320,7 @@ def reduce_sparse(path, f, n_modes, f_max_hz, static_correction):
     lam, Phi = _lowest_modes(path, K, M, luK, tau, m, keep_cluster=f_max_hz is None)
     f = dict(f, M=M, K=K, C=C)
     arrays, rec = _reduce(path, f, lam, Phi, lam_max, luK.solve, luM.solve, static_correction)
-    _no_stage_check(path, rec["n_rigid"], f)
+    _no_stage_check(path, rec["n_rigid"] + rec["n_rigid_removed"], f)
     return arrays, rec
 
 
