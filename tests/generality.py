@@ -31,6 +31,17 @@ def write_two_dof_file(folder):
     return path
 
 
+def write_free_two_dof_file(folder):
+    """The 2-DOF isolator without its mount to the ground: a free structure whose rigid-body
+    mode the actuator cannot move (removed by the loader), leaving a single flexible mode."""
+    q = np.array([1.0, -1.0])
+    k, c = 3.0e4, 120.0
+    path = folder / "free2.npz"
+    save_model(path, np.diag([25.0, 6.0]), k * np.outer(q, q), q, [0.0, 1.0], k, c,
+               C=c * np.outer(q, q), name="free 2-DOF isolator")
+    return path
+
+
 def write_double_zero_chain(folder):
     """A 3-DOF chain: a machine held by the active stage alone (so the total force has a double
     zero at s = 0), a receiver mass and a grounded mass."""

@@ -7,7 +7,8 @@ every run must pass)."""
 import pytest
 
 from avi_helpers.structures import CHAIN_FILE, EXAMPLE_FILE
-from generality import CHEAP_03, model_file_checks, run_notebook, write_two_dof_file
+from generality import (CHEAP_03, model_file_checks, run_notebook, write_free_two_dof_file,
+                        write_two_dof_file)
 
 pytestmark = pytest.mark.notebook_runs          # scheduled first: the longest work
 
@@ -49,6 +50,16 @@ def test_03_on_small_model_files(tmp_path, which, two_dof_file):
     # the paper's order 8 cannot be kept: clipped, with a note, below the full order
     assert v["n_reduced_used"] < 2 * n_dof and "not possible" in data["values"]["n_reduced_used"]["note"]
     assert 0 < v["err_modal_hinf"] <= v["modal_sum_bound"] * (1 + 1e-8)
+
+
+def test_03_on_a_free_structure_of_a_single_mode(tmp_path):
+    # the loader removes the rigid-body mode; one flexible mode leaves nothing to truncate
+    data, v, text = run_notebook(tmp_path, "03", dict(CHEAP_03, model_path=str(write_free_two_dof_file(tmp_path))))
+    model_file_checks(data)
+    assert "1 rigid-body mode(s) that the actuator cannot move removed" in data["values"]["model"]["note"]
+    assert "it has a single mode, so the truncations" in text
+    for key in ("n_reduced_used", "err_modal_hinf", "err_bt8_hinf"):
+        assert v[key] is None and data["values"][key]["note"] == "a single mode: nothing to truncate"
 
 
 def test_03_on_the_example_plate_file_reduced_by_the_loader(tmp_path):

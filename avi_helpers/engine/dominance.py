@@ -22,7 +22,13 @@ from .report import Section
 
 __all__ = ["DAMPING_GROUPS", "dominant_set", "fail_bands", "truncation_condition_bands", "sec34_numbers",
            "damping_variants", "subframe_rb_directions", "pole_zero_study", "sec34_text_readings",
-           "CHECK_REFINE_POINTS"]
+           "CHECK_REFINE_POINTS", "TRUNCATION_KEYS"]
+
+#: The values of the truncation steps (:func:`dominant_set`, :func:`truncation_condition_bands`,
+#: :func:`sec34_numbers`) on any model; recorded empty on a model of a single mode, which
+#: leaves nothing to truncate.
+TRUNCATION_KEYS = ("dominant_modes", "n_reduced_used", "eq14_fail_bands_hz", "err_bt8_hinf",
+                   "err_modal_hinf", "modal_sum_bound", "bt_bound")
 
 #: Refinement points of the dense grid on which Sec. 3.4's errors are checked against the
 #: unreduced plant, shared among its resonances (at most 400 and at least 40 each).
