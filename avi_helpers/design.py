@@ -69,7 +69,8 @@ def design_model(plant, order=8):
     G : control.StateSpace
         The design model.
     info : dict
-        The reduction's record (``error`` = ``||plant - G||_inf``, ``bound``, ``hsv``).
+        The reduction's record (``error`` = ``||plant - G||_inf``, ``bound``, ``hsv``,
+        ``order``, and ``note`` when ``order`` was clipped to the numerical order).
     """
     plant = as_siso(plant, "plant")
     info = balanced_reduction(ModalForm(plant), order=order)

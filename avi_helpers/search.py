@@ -302,6 +302,8 @@ def design_models(G_src, order, notes=None):
         order = clip_order(order, max(n_lim, 1), "design_model_order", notes)
         bst = stochastic_truncation(G_src, order)
         G_bt, info = dsn.design_model(G_src, order=order)
+        if info["note"]:
+            notes.append(f"classical balanced truncation: {info['note']}")
         return bst.sys, G_bt, bst, info
     from .reduction import hankel_singular_values
     hsv = hankel_singular_values(G_src)

@@ -107,3 +107,36 @@ def test_modal_truncation_eq31_eq38(iso):
 def test_two_dof_reading_reproduces_eq30_within_1pct():
     hsv = red.hankel_singular_values(two_dof_ss(**EQ27_READING))
     np.testing.assert_allclose(hsv, [5.2765, 5.0210, 5.0088, 4.7386], rtol=0.01)
+
+
+def test_balanced_reduction_clips_to_the_numerical_order_and_sec34_checks_to_round_off(tmp_path):
+    # a chain whose two stiff modes (11 and 75 kHz) hardly reach the actuator: H_1D is
+    # numerically of order 4, below the 6 states of the three leading modes
+    from avi_helpers.engine import dominance
+    from avi_helpers.engine.analysis import balanced_reduction
+    from avi_helpers.model_io import load_model, model_plants, save_model
+    from avi_helpers.realization import ModalForm
+    from avi_helpers.values import ValueBook
+    M = np.diag([40.0, 8.0, 20.0, 5.0])
+    K = np.zeros((4, 4))
+    for i, j, k in ((0, 1, 1e2), (1, 2, 4e5), (2, 3, 1e11)):
+        e = np.zeros(4)
+        e[i], e[j] = 1.0, -1.0
+        K += k * np.outer(e, e)
+    K[3, 3] += 1e12
+    path = save_model(tmp_path / "stiff.npz", M, K, [-1.0, 1.0, 0, 0], [0, 0, 1.0, 0], 1e2, 1.0, zeta=0.02)
+    G = model_plants(load_model(path))["force"]
+    mf = ModalForm(G)
+    br = balanced_reduction(mf, order=6)
+    assert br["order"] == 4 and br["sys"].nstates == 4 and "numerically of order 4" in br["note"]
+    assert balanced_reduction(mf, order=4)["note"] is None
+    w = 2 * np.pi * np.geomspace(0.1, 1e3, 600)
+    vb = ValueBook("test")
+    dom = dominance.dominant_set(mf, w, 6, 10, vb, tag="stiff")
+    s34 = dominance.sec34_numbers(mf, G, dom, w, vb, 10.0, engine=False)
+    # both errors are at round-off: the grid maxima agree with them within the floor only
+    floor = s34["grid_floor"]
+    assert 0 < floor < 1e-7 and max(s34["modal"].error, s34["balanced"]["error"]) < floor
+    assert abs(s34["grid_modal"] - s34["modal"].error) <= floor
+    assert abs(s34["grid_balanced"] - s34["balanced"]["error"]) <= floor
+    assert "round-off level" in repr(s34)

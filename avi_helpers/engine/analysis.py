@@ -10,7 +10,7 @@ import scipy.linalg as sla
 
 from ..cache import cached
 from ..progress import progress
-from ..reduction import balanced_truncation, hinf_norm
+from ..reduction import balanced_truncation, hankel_singular_values, hinf_norm
 from ..realization import first_order_ss, frequency_response, pole_zero_distance
 from .model import build_engine_model
 from .parameters import plain, set_value
@@ -284,7 +284,7 @@ def pole_zero_cancellation(sys, f_min=0.0, f_max=np.inf):
     return p, rel, rel * np.abs(p) / np.abs(p.real)
 
 
-def balanced_reduction(mf, order=8, tol=1e-10):
+def balanced_reduction(mf, order=8, tol=1e-10, rtol=1e-12):
     """Balanced truncation of ``H_1D^ss`` (the modal form without D) to ``order`` states.
 
     The engine model's H_1D is numerically non-minimal (modes almost orthogonal to the
@@ -292,14 +292,30 @@ def balanced_reduction(mf, order=8, tol=1e-10):
     :func:`avi_helpers.reduction.balanced_truncation` handles that, since it needs only
     the kept HSVs to be positive.
 
+    An ``order`` above the numerical order of H_1D (the HSVs above ``rtol`` times the
+    largest: a model whose modes hardly reach the actuator has fewer) is clipped to it, and
+    ``note`` says so.
+
     Returns
     -------
     dict
         ``sys`` (the reduced G_D), ``error`` (``||H_1D - G_D||_inf``, verified against the
-        full 84-state H_1D), ``bound`` (eq. (33)), ``hsv`` (all HSVs of H_1D, descending).
+        full 84-state H_1D), ``bound`` (eq. (33)), ``hsv`` (all HSVs of H_1D, descending),
+        ``order`` (the order used) and ``note`` (None unless it was clipped).
     """
-    bt = balanced_truncation(mf.truncate(np.arange(mf.n_modes), with_d=False), order=order, tol=tol)
-    return {"sys": bt.sys, "error": bt.error, "bound": bt.bound, "hsv": bt.hsv}
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
+        raise ValueError(f"order must be a non-negative integer, got {order!r}")
+    G = mf.truncate(np.arange(mf.n_modes), with_d=False)
+    hsv = hankel_singular_values(G)
+    n_num = int(np.sum(hsv > rtol * hsv[0])) if hsv.size and hsv[0] > 0 else 0
+    used, note = int(order), None
+    if order > n_num:
+        used = n_num
+        note = (f"balanced truncation to {order} states is not possible: H_1D is numerically "
+                f"of order {n_num} (its other HSVs are below {rtol:g} x the largest): using {used}")
+    bt = balanced_truncation(G, order=used, tol=tol, rtol=rtol)
+    return {"sys": bt.sys, "error": bt.error, "bound": bt.bound, "hsv": bt.hsv, "order": used,
+            "note": note}
 
 
 def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):

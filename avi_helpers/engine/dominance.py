@@ -149,7 +149,7 @@ def sec34_numbers(mf, G_force, dom, w, vb, much_smaller, engine=True):
     Data: ``modal`` (:func:`~avi_helpers.reduction.modal_truncation`), ``balanced``
     (:func:`~avi_helpers.engine.analysis.balanced_reduction`), ``GD`` (the balanced model's
     response on ``w``), ``grid_modal``, ``grid_balanced`` (the grid maxima of the direct FRF
-    differences) and, on the engine, ``order_ok`` (bound (33) > bound (38) > both errors).
+    differences), ``grid_floor`` (their round-off level, ``1e-9 max |H_1D|``) and, on the engine, ``order_ok`` (bound (33) > bound (38) > both errors).
     Records ``err_bt8_hinf``, ``err_modal_hinf``, ``modal_sum_bound``, ``bt_bound`` and, on
     the engine, ``sec34_max_rel_diff`` and the verdicts ``sec34_bound_ordering``,
     ``sec34_errors_similar`` and ``sec34_numbers``.
@@ -158,6 +158,8 @@ def sec34_numbers(mf, G_force, dom, w, vb, much_smaller, engine=True):
     mt = modal_truncation(mf, keep)
     br = balanced_reduction(mf, order=n_red)
     sec = Section(modal=mt, balanced=br, GD=frequency_response(br["sys"], w))
+    if br["note"]:
+        sec.text(f"note: {br['note']}")
     pGD = np.linalg.eigvals(np.asarray(br["sys"].A))
     sec.text(f"poles of H_S1: {_pole_text(mf.poles[keep])}")
     sec.text(f"poles of G_D:  {_pole_text(pGD[pGD.imag >= 0])}")
@@ -176,8 +178,14 @@ def sec34_numbers(mf, G_force, dom, w, vb, much_smaller, engine=True):
     H1D_direct = frequency_response(G_force, w_c) - 1.0      # eq. (8): H_1 = 1 + H_1D
     sec.data["grid_modal"] = e_m = np.abs(H1D_direct - mf.frf(w_c, modes=keep, with_d=False)).max()
     sec.data["grid_balanced"] = e_b = np.abs(H1D_direct - frequency_response(br["sys"], w_c)).max()
+    # round-off of the direct responses: the grid maxima cannot be checked below it
+    sec.data["grid_floor"] = floor = 1e-9 * np.abs(H1D_direct).max()
     sec.text(f"modal error: H-inf {mt.error:.4e}, grid max of the direct FRF difference {e_m:.4e}; "
              f"balanced: {br['error']:.4e} vs {e_b:.4e}")
+    if max(mt.error, br["error"]) < floor:
+        sec.text(f"note: both errors are at round-off level (below 1e-9 x max |H_1D| = {floor:.2e}): "
+                 "the modes left out hardly reach the actuator, and the bounds cannot be compared "
+                 "with errors this small")
     ratios = f"bound (38) / modal error = {mt.bound / mt.error:.2f}; bound (33) / balanced error = {br['bound'] / br['error']:.2f}"
     if not engine:
         sec.text(ratios)

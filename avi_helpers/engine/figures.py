@@ -132,10 +132,13 @@ def dominant_modes(f, H1D, HS1, HS2, tag="engine"):
     return fig
 
 
-def modal_vs_balanced(f, H1D, HS1, GD, n_states, tag="engine"):
-    """Fig. 8: ``|H_1D|``, the modal truncation ``|H_Sigma1|`` and the balanced ``|G_D|``."""
+def modal_vs_balanced(f, H1D, HS1, GD, n_states, tag="engine", n_balanced=None):
+    """Fig. 8: ``|H_1D|``, the modal truncation ``|H_Sigma1|`` and the balanced ``|G_D|``
+    (``n_balanced`` states, when that differs from the modal truncation's ``n_states``)."""
     fig, ax = plt.subplots()
-    bode_axes(ax, f"Fig. 8 ({tag}): modal against balanced truncation, {n_states} states")
+    states = (f"{n_states} states" if n_balanced in (None, n_states)
+              else f"{n_states} states (balanced: {n_balanced})")
+    bode_axes(ax, f"Fig. 8 ({tag}): modal against balanced truncation, {states}")
     plot_db(ax, f, H1D, r"$|H_{1D}|$", 0)
     plot_db(ax, f, HS1, r"$|H_{\Sigma 1}|$ (modal)", 1)
     plot_db(ax, f, GD, r"$|G_D|$ (balanced)", 2)
