@@ -39,7 +39,8 @@ import scipy.signal as ss
 from .lti import (as_siso, freqresp, matrices, parallel, positive_scalar, series,
                   state_space)
 
-__all__ = ["shelf", "band_weight", "inverse_weight", "lowest_modes", "VWeight", "v_weight",
+__all__ = ["shelf", "band_weight", "inverse_weight", "lowest_modes", "complex_pole_pairs",
+           "v_damping_limit", "VWeight", "v_weight",
            "BAND_KEYS", "weights_from_params", "v_from_params", "ELLIPTIC_KEYS",
            "elliptic_filter", "band_edge_weight", "parallel", "elliptic_weights"]
 
@@ -111,15 +112,30 @@ def inverse_weight(w_rad, weights, eps=0.0):
 # V = M D^-1, eq. (42)
 # ----------------------------------------------------------------------------------------------
 
+def v_damping_limit(zeta_factor=2.0, zeta_add=0.0):
+    """The damping ratio below which a plant pole can be one of V's (eq. (42)): M's section
+    there is damped ``zeta_factor * zeta + zeta_add``, which must stay below 1 (by a relative
+    1e-6, so that round-off in a pole's damping cannot make M's section critically damped;
+    at most 1)."""
+    zf, za = float(zeta_factor), float(zeta_add)
+    return min(1.0, (1.0 - za) / zf * (1 - 1e-6)) if zf > 0 else 1.0
+
+
+def complex_pole_pairs(G, max_damping=1.0):
+    """The complex poles of ``G`` in the upper half plane with damping ratio below
+    ``max_damping``, by ascending natural frequency (real poles are skipped)."""
+    lam = np.linalg.eigvals(matrices(as_siso(G, "G"))[0])
+    up = lam[lam.imag > 1e-9 * np.maximum(1.0, np.abs(lam))]
+    up = up[-up.real / np.abs(up) < max_damping]
+    return up[np.argsort(np.abs(up))]
+
+
 def lowest_modes(G, n=2, max_damping=1.0):
     """The ``n`` lowest-frequency complex pole pairs of ``G`` (upper half plane), ascending.
 
     Poles with damping ratio ``>= max_damping`` (and real poles) are skipped.
     """
-    lam = np.linalg.eigvals(matrices(as_siso(G, "G"))[0])
-    up = lam[lam.imag > 1e-9 * np.maximum(1.0, np.abs(lam))]
-    up = up[-up.real / np.abs(up) < max_damping]
-    up = up[np.argsort(np.abs(up))]
+    up = complex_pole_pairs(G, max_damping)
     if up.size < n:
         raise ValueError(f"G has only {up.size} complex pole pairs with damping below "
                          f"{max_damping}; {n} were asked for")
@@ -220,13 +236,16 @@ def weights_from_params(G, params):
 def v_from_params(G, pv):
     """``V`` of a parameter block: ``1.0`` for ``None``, else :func:`v_weight` on the
     ``pv["n_modes"]`` (default 2) lowest-frequency poles of ``G`` with ``pv["zeta_factor"]``
-    (default 2) and ``pv["zeta_add"]`` (default 0)."""
+    (default 2) and ``pv["zeta_add"]`` (default 0), among the poles damped lightly enough
+    for M's damping to stay below 1 (:func:`v_damping_limit`; V is there to keep the
+    controller from cancelling lightly damped poles)."""
     if pv is None:
         return 1.0
     if not isinstance(pv, dict):
         raise ValueError(f"the V block must be None or a dict, got {type(pv).__name__}")
-    return v_weight(lowest_modes(G, int(pv.get("n_modes", 2))),
-                    zeta_factor=pv.get("zeta_factor", 2.0), zeta_add=pv.get("zeta_add", 0.0))
+    zf, za = pv.get("zeta_factor", 2.0), pv.get("zeta_add", 0.0)
+    return v_weight(lowest_modes(G, int(pv.get("n_modes", 2)), v_damping_limit(zf, za)),
+                    zeta_factor=zf, zeta_add=za)
 
 
 # ----------------------------------------------------------------------------------------------

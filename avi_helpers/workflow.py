@@ -391,12 +391,21 @@ def _paper_design(G_src, G_flex, params, spec_all):
     G, G_bt, bst, info_bt = srch.design_models(G_src, params.design_model_order, notes)
     ev = spec_all["evaluation"]
     f = srch.evaluation_grid(ev["f_min_hz"], ev["f_max_hz"], params.n_freq, (G, G_bt, G_src, G_flex))
-    n_pairs = int(np.sum(np.linalg.eigvals(np.asarray(G.A)).imag > 0))
+    lim = wt.v_damping_limit(params.v_zeta_factor)
+    n_all = wt.complex_pole_pairs(G).size
+    n_pairs = wt.complex_pole_pairs(G, lim).size
     ep = copy.deepcopy(spec_all["elliptic"])
-    n_v = srch.clip_order(ep["V"]["n_modes"], max(n_pairs, 1), "number of poles of V", notes)
-    ep["V"] = None if n_pairs == 0 else {"n_modes": n_v, "zeta_factor": params.v_zeta_factor}
+    ep["V"] = None if n_pairs == 0 else {
+        "n_modes": srch.clip_order(ep["V"]["n_modes"], n_pairs, "number of poles of V", notes),
+        "zeta_factor": params.v_zeta_factor}
+    if n_pairs < n_all:
+        notes.append(f"{n_all - n_pairs} complex pole pair(s) of the design model are damped "
+                     f"{lim:.4g} or more: with v_zeta_factor = {params.v_zeta_factor:g} M's damping "
+                     "there would reach 1, and V (which keeps the controller from cancelling "
+                     "lightly damped poles) is not placed on them")
     if n_pairs == 0:
-        notes.append("the design model has no complex pole pair, so V = 1")
+        notes.append("the design model has no complex pole pair damped lightly enough for V, "
+                     "so V = 1")
     W1, W2, V = wt.elliptic_weights(G, ep)
     synth_kw = dict(rtol=params.gamma_rtol, gamma_factor=params.gamma_factor,
                     norm_tol=spec_all["synthesis"]["norm_tol"])

@@ -45,3 +45,31 @@ def test_band_edge_weight_levels():
 def test_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def _modal_plant(pairs):
+    """1 + sum of second-order terms at the given (f_hz, zeta) pairs (a SISO modal plant)."""
+    import control
+    A, B, C = [], [], []
+    for f, z in pairs:
+        w = 2 * np.pi * f
+        A.append(np.array([[0.0, 1.0], [-w * w, -2 * z * w]]))
+        B.append(np.array([[0.0], [1.0]]))
+        C.append(np.array([[w * w * 0.1, 0.0]]))
+    from scipy.linalg import block_diag
+    return control.ss(block_diag(*A), np.vstack(B), np.hstack(C), [[1.0]])
+
+
+def test_v_is_placed_on_the_lowest_poles_damped_lightly_enough():
+    # the lowest pair is damped 60 %: with zeta_factor 2 M would be damped 120 %, so V skips it
+    G = _modal_plant([(5.0, 0.6), (20.0, 0.02), (50.0, 0.01)])
+    assert wt.v_damping_limit(2.0) == pytest.approx(0.5, rel=1e-5) and wt.v_damping_limit(0.5) == 1.0
+    assert wt.complex_pole_pairs(G).size == 3 and wt.complex_pole_pairs(G, 0.5).size == 2
+    V = wt.v_from_params(G, {"n_modes": 2, "zeta_factor": 2.0})
+    assert np.allclose(np.abs(V.poles) / (2 * np.pi), [20.0, 50.0])
+    assert np.allclose(-V.zeros.real / np.abs(V.zeros), [0.04, 0.02])
+    # at a damping just below the limit M's section would be critically damped: skipped too
+    G = _modal_plant([(5.0, 0.5), (20.0, 0.02)])
+    assert np.allclose(np.abs(wt.v_from_params(G, {"n_modes": 1, "zeta_factor": 2.0}).poles) / (2 * np.pi), [20.0])
+    with pytest.raises(ValueError, match="only 1 complex pole pairs with damping below"):
+        wt.v_from_params(G, {"n_modes": 2, "zeta_factor": 2.0})

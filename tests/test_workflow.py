@@ -222,3 +222,16 @@ def test_specification_file_forms(tmp_path, spec_all):
         wf.load_design_spec(3)
     with pytest.raises(ValueError, match="JSON object"):
         wf.check_design_spec([1, 2])
+
+
+def test_v_is_left_out_where_every_pole_is_damped_heavily(tmp_path, spec_all):
+    # a 3-DOF chain with 50 % modal damping: no pole pair is light enough for V (M would be
+    # damped 100 %), so V = 1 with a note, and the design is still verified
+    from avi_helpers.model_io import save_model
+    M, K = np.diag([40.0, 8.0, 20.0]), np.array([[4e4, -4e4, 0], [-4e4, 4.4e5, -4e5], [0, -4e5, 1.4e6]])
+    path = save_model(tmp_path / "heavy.npz", M, K, [-1.0, 1.0, 0.0], [0.0, 0.0, 1.0], 4e4, 250.0, zeta=0.5)
+    out = wf.paper_design(load_subject(str(path)), wf.DesignParams(scope="quick", controller_order=6), spec_all)
+    assert any("damped 0.5 or more" in n for n in out.notes)
+    assert any("so V = 1" in n for n in out.notes)
+    assert not any("number of poles of V" in n for n in out.notes)
+    assert rob.is_closed_loop_stable(out.G, out.design.result.F)
