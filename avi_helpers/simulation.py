@@ -16,7 +16,9 @@ without control.
   :mod:`avi_helpers.design`); inputs ``d``, outputs ``[y_F, y_a, u]``.
 * :func:`simulate` integrates a continuous-time state-space model exactly for inputs that are
   linear between samples (first-order hold, one matrix exponential).
-* :func:`engine_order_sweep` is a run-up excitation; :func:`amplitude_spectrum` and
+* :func:`engine_order_sweep` is a run-up excitation; :func:`simulate_run_up` simulates loops
+  through it with a tail long enough for their responses to die out (the condition for
+  ``Y = H D`` between the records' spectra); :func:`amplitude_spectrum` and
   :func:`band_energy_db` give the spectra and in-band levels.
 """
 
@@ -31,7 +33,14 @@ from .modal import MechanicalSystem
 
 __all__ = ["disturbance_load", "excitation_load", "disturbance_reach", "disturbance_plant",
            "closed_loop_disturbance", "discretize_foh", "simulate", "Sweep", "engine_order_sweep", "amplitude_spectrum", "band_energy_db",
-           "frf_matrices"]
+           "frf_matrices", "RunUp", "simulate_run_up", "SETTLED_RTOL"]
+
+#: A record has died out when its last ``SETTLED_WINDOW_S`` seconds carry less than this
+#: fraction of its energy (every output of every loop simulated). The ringing cut off at the
+#: end leaks into the spectrum with about the square root of its energy: at 1e-6 the in-band
+#: energies of a 0.2 %-damped oscillator follow ``H D`` to 0.02 dB, at 2e-5 only to 0.13 dB.
+SETTLED_RTOL = 1e-6
+SETTLED_WINDOW_S = 0.1
 
 
 def disturbance_load(system, dof):
@@ -328,6 +337,54 @@ def engine_order_sweep(fs, f_start, f_end, duration, amplitude=100.0, f_ref=100.
     d[:n_on] = amplitude * (f / f_ref) ** exponent * win * np.sin(phase)
     f_all = np.concatenate([f, np.full(n_tail, np.nan)])
     return Sweep(t=t, d=d, f_hz=f_all, fs=fs)
+
+
+@dataclass
+class RunUp:
+    """Loops simulated through one run-up: the excitation ``sweep``, each loop's outputs
+    ``y`` (in the order given), the ``tail`` used (s), ``residual`` (the largest fraction of a
+    record's energy in its last :data:`SETTLED_WINDOW_S` seconds) and ``settled``
+    (``residual < SETTLED_RTOL``: the responses died out inside the records)."""
+
+    sweep: Sweep
+    y: list
+    tail: float
+    residual: float
+    settled: bool
+
+
+def _tail_energy_fraction(y, fs):
+    n = max(1, int(round(SETTLED_WINDOW_S * fs)))
+    e = np.sum(y ** 2, axis=0)
+    last = np.sum(y[-n:] ** 2, axis=0)
+    live = e > 0
+    return float((last[live] / e[live]).max()) if live.any() else 0.0
+
+
+def simulate_run_up(loops, fs, f_start, f_end, duration, *, tails=(1.0, 4.0, 16.0), **sweep_kw):
+    """Simulate each of ``loops`` through the run-up of :func:`engine_order_sweep` (``fs``,
+    ``f_start``, ``f_end``, ``duration`` and ``sweep_kw``), with the first of ``tails`` (s of
+    rest after it) after which every response has died out.
+
+    A lightly damped loop rings for about ``1 / (zeta omega)``: cut off inside the record,
+    its spectrum is no longer ``H D``. If the longest tail is not enough, the records of that
+    tail are returned with ``settled`` False, and a comparison of their spectra with the
+    frequency responses does not apply.
+
+    Returns
+    -------
+    RunUp
+    """
+    tails = [float(t) for t in tails]
+    if not tails or any(not (np.isfinite(t) and t >= 0) for t in tails):
+        raise ValueError(f"tails must be non-negative seconds, got {tails}")
+    for tail in tails:
+        sw = engine_order_sweep(fs, f_start, f_end, duration, tail=tail, **sweep_kw)
+        ys = [simulate(sys, sw.d, fs) for sys in loops]
+        residual = max(_tail_energy_fraction(y, fs) for y in ys)
+        if residual < SETTLED_RTOL:
+            break
+    return RunUp(sweep=sw, y=ys, tail=tail, residual=residual, settled=residual < SETTLED_RTOL)
 
 
 def amplitude_spectrum(x, fs):

@@ -211,3 +211,33 @@ def test_disturbance_reach_is_zero_for_a_load_that_excites_nothing_the_stage_fee
     assert sim.disturbance_reach(sim.disturbance_plant(s, sim.disturbance_load(s, 2)), w) == 0.0
     r = sim.disturbance_reach(sim.disturbance_plant(s, sim.disturbance_load(s, 0)), w)
     assert r > 1e-3
+
+
+def test_simulate_run_up_extends_the_tail_until_the_responses_die_out():
+    def sdof(zeta, f_hz=40.0):
+        w = 2 * np.pi * f_hz
+        return control.ss([[0.0, 1.0], [-w * w, -2 * zeta * w]], [[0.0], [1.0]], [[w * w, 0.0]], [[0.0]])
+
+    kw = dict(amplitude=1.0, f_ref=50.0, exponent=0.0, fade=0.05)
+    # well damped: the first tail is enough, and the records are those of one sweep and simulate
+    run = sim.simulate_run_up([sdof(0.05)], 2000.0, 20.0, 80.0, 0.5, tails=(0.5, 2.0), **kw)
+    sw = sim.engine_order_sweep(2000.0, 20.0, 80.0, 0.5, tail=0.5, **kw)
+    assert run.settled and run.tail == 0.5 and run.residual < sim.SETTLED_RTOL
+    assert np.array_equal(run.y[0], sim.simulate(sdof(0.05), sw.d, 2000.0))
+    # 0.2 % damping: 1/(zeta w) = 2 s, so 0.5 s or 8 s of rest leave it ringing, 16 s does not
+    light = sdof(0.002)
+    run = sim.simulate_run_up([sdof(0.05), light], 2000.0, 20.0, 80.0, 0.5, tails=(0.5, 8.0, 16.0), **kw)
+    assert run.settled and run.tail == 16.0
+    run = sim.simulate_run_up([light], 2000.0, 20.0, 80.0, 0.5, tails=(0.5,), **kw)
+    assert not run.settled and run.residual > sim.SETTLED_RTOL and run.y[0].shape[0] == run.sweep.d.size
+    # only where it settled do the records' spectra follow the frequency response
+    for tail, close in ((0.5, False), (16.0, True)):
+        run = sim.simulate_run_up([light], 2000.0, 20.0, 80.0, 0.5, tails=(tail,), **kw)
+        f, Y = sim.amplitude_spectrum(run.y[0][:, 0], 2000.0)
+        _, D = sim.amplitude_spectrum(run.sweep.d, 2000.0)
+        H = np.abs(freqresp(light, 2 * np.pi * f[1:]))
+        band = (f[1:] > 30) & (f[1:] < 70)
+        err = abs(sim.band_energy_db(f[1:][band], Y[1:][band], 30, 70) - sim.band_energy_db(f[1:][band], H[band] * D[1:][band], 30, 70))
+        assert (err < 0.1) == close, (tail, err)
+    with pytest.raises(ValueError, match="tails must be non-negative"):
+        sim.simulate_run_up([light], 2000.0, 20.0, 80.0, 0.5, tails=(), **kw)
