@@ -1,11 +1,13 @@
 """Notebook 03 runs to its end away from the paper's configuration: three engine parameter
 sets that are not the paper's, the 3-DOF chain and the plate isolator of ``data/examples``
-(the plate reduced to 30 modes by the loader) and a 2-DOF isolator, with cheap settings.
+(the plate reduced to 30 modes by the loader), a 2-DOF isolator and the same isolator free
+of the ground (a single flexible mode), with cheap settings.
 Each run must satisfy the error bounds of eqs. (33) and (38) (see ``generality.py`` for what
 every run must pass)."""
 
 import pytest
 
+from avi_helpers import reproduce
 from avi_helpers.structures import CHAIN_FILE, EXAMPLE_FILE
 from generality import (CHEAP_03, model_file_checks, run_notebook, write_free_two_dof_file,
                         write_two_dof_file)
@@ -68,3 +70,11 @@ def test_03_on_the_example_plate_file_reduced_by_the_loader(tmp_path):
     assert "269 DOFs reduced to 30 modes" in data["values"]["model"]["note"]
     assert v["n_reduced_used"] == 8                 # the paper's order fits in 60 states
     _check_03(v)
+
+
+def test_03_refuses_a_subframe_without_flexible_modes_at_once(tmp_path):
+    # n_flex = 0 is the rigid-subframe model itself: nothing to compare, refused in the first cell
+    status = reproduce.run(["03"], params=dict(CHEAP_03, n_flex=0), output_dir=tmp_path / "out",
+                           html=False, progress=False, log=lambda *a: None)
+    (err,) = status.values()
+    assert err.startswith("cell 4: ValueError: n_flex must be an integer of at least 1, got 0"), err
