@@ -339,12 +339,13 @@ def sec34_text_readings(f, H1, dom, vb, engine=True):
     err_h1 = np.abs(np.abs(H1[hi]) - np.abs(1 + HS1[hi])) / np.abs(H1[hi])
     err_h1d = np.abs(np.abs(H1D[hi]) - np.abs(1 + HS1[hi])) / np.abs(1 + HS1[hi])
     sec = Section(err_h1=err_h1.max(), err_h1d=np.median(err_h1d))
-    sec.text(f"above 20 Hz: max | |H_1| - |1 + H_S1| | / |H_1| = {err_h1.max():.3e};  "
-             f"median | |H_1D| - |1 + H_S1| | / |1 + H_S1| = {np.median(err_h1d):.3f}")
+    sec.text(f"above 20 Hz: | |H_1| - |1 + H_S1| | / |H_1| median {np.median(err_h1):.3e}, max {err_h1.max():.3e};  "
+             f"| |H_1D| - |1 + H_S1| | / |1 + H_S1| median {np.median(err_h1d):.3f}")
     if engine:
         vb.verdict("sec34_h1d_typo", "Thus, H_1D^ss(iw) ~ 1 + H_Sigma1.", "Sec. 3.4, after eq. (37)", "misprint",
-                   f"eq. (36) defines H_1^ss = 1 + H_1D^ss; on our model |1 + H_S1| matches |H_1| to {err_h1.max():.1e} above "
-                   f"20 Hz, but differs from |H_1D| by a median {100 * np.median(err_h1d):.0f} %",
+                   f"eq. (36) defines H_1^ss = 1 + H_1D^ss; on our model above 20 Hz |1 + H_S1| differs from |H_1| by a median "
+                   f"{100 * np.median(err_h1):.1f} % (at most {100 * err_h1.max():.0f} %), but from |H_1D| by a median "
+                   f"{100 * np.median(err_h1d):.0f} %",
                    reading="H_1^ss(iw) ~ 1 + H_Sigma1")
         vb.verdict("sec34_remark_reference", "In light of Remark 3, insignificant modal contribution ... should appear as "
                    "approximate pole/zero cancellations.", "Sec. 3.4, before Fig. 10", "misprint",
