@@ -140,3 +140,27 @@ def test_balanced_reduction_clips_to_the_numerical_order_and_sec34_checks_to_rou
     assert abs(s34["grid_modal"] - s34["modal"].error) <= floor
     assert abs(s34["grid_balanced"] - s34["balanced"]["error"]) <= floor
     assert "round-off level" in repr(s34)
+
+
+def test_sec34_numbers_when_the_modes_left_out_are_not_seen_at_all(tmp_path):
+    # two identical absorbers on the receiver: their antisymmetric mode is orthogonal to q, so
+    # truncating it costs exactly nothing and the bound-to-error ratio is undefined, not 0/0
+    from avi_helpers.engine import dominance
+    from avi_helpers.model_io import load_model, model_plants, save_model
+    from avi_helpers.realization import ModalForm
+    from avi_helpers.values import ValueBook
+    K = np.zeros((4, 4))
+    for i, j, k in ((0, 1, 4e4), (1, 2, 1e5), (1, 3, 1e5)):
+        e = np.zeros(4)
+        e[i], e[j] = 1.0, -1.0
+        K += k * np.outer(e, e)
+    K[1, 1] += 2e6
+    path = save_model(tmp_path / "absorbers.npz", np.diag([40.0, 20.0, 2.0, 2.0]), K, [1.0, -1.0, 0, 0],
+                      [0, 1.0, 0, 0], 4e4, 250.0, zeta=0.02)
+    G = model_plants(load_model(path))["force"]
+    mf = ModalForm(G)
+    w = 2 * np.pi * np.geomspace(1.0, 1e3, 600)
+    vb = ValueBook("test")
+    dom = dominance.dominant_set(mf, w, 6, 10, vb, tag="absorbers")
+    s34 = dominance.sec34_numbers(mf, G, dom, w, vb, 10.0, engine=False)
+    assert s34["modal"].error == 0 and "bound (38) / modal error = undefined" in repr(s34)

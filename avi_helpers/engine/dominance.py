@@ -186,7 +186,9 @@ def sec34_numbers(mf, G_force, dom, w, vb, much_smaller, engine=True):
         sec.text(f"note: both errors are at round-off level (below 1e-9 x max |H_1D| = {floor:.2e}): "
                  "the modes left out hardly reach the actuator, and the bounds cannot be compared "
                  "with errors this small")
-    ratios = f"bound (38) / modal error = {mt.bound / mt.error:.2f}; bound (33) / balanced error = {br['bound'] / br['error']:.2f}"
+    def over(bound, err):
+        return f"{bound / err:.2f}" if err > 0 else "undefined (the error is 0: the modes left out are not seen at all)"
+    ratios = f"bound (38) / modal error = {over(mt.bound, mt.error)}; bound (33) / balanced error = {over(br['bound'], br['error'])}"
     if not engine:
         sec.text(ratios)
         return sec
