@@ -109,31 +109,43 @@ def test_two_dof_reading_reproduces_eq30_within_1pct():
     np.testing.assert_allclose(hsv, [5.2765, 5.0210, 5.0088, 4.7386], rtol=0.01)
 
 
+def _springs(n, springs):
+    """The stiffness matrix of springs ``(i, j, k)`` between DOFs i and j."""
+    K = np.zeros((n, n))
+    for i, j, k in springs:
+        e = np.zeros(n)
+        e[i], e[j] = 1.0, -1.0
+        K += k * np.outer(e, e)
+    return K
+
+
+def _sec34_on_file(path, f_lo_hz):
+    """Notebook 03's truncation steps (dominant set, Sec. 3.4 numbers) on a model file."""
+    from avi_helpers.engine import dominance
+    from avi_helpers.model_io import load_model, model_plants
+    from avi_helpers.realization import ModalForm
+    from avi_helpers.values import ValueBook
+    G = model_plants(load_model(path))["force"]
+    mf = ModalForm(G)
+    w = 2 * np.pi * np.geomspace(f_lo_hz, 1e3, 600)
+    vb = ValueBook("test")
+    dom = dominance.dominant_set(mf, w, 6, 10, vb, tag=path.stem)
+    return mf, dominance.sec34_numbers(mf, G, dom, w, vb, 10.0, engine=False)
+
+
 def test_balanced_reduction_clips_to_the_numerical_order_and_sec34_checks_to_round_off(tmp_path):
     # a chain whose two stiff modes (11 and 75 kHz) hardly reach the actuator: H_1D is
     # numerically of order 4, below the 6 states of the three leading modes
-    from avi_helpers.engine import dominance
     from avi_helpers.engine.analysis import balanced_reduction
-    from avi_helpers.model_io import load_model, model_plants, save_model
-    from avi_helpers.realization import ModalForm
-    from avi_helpers.values import ValueBook
-    M = np.diag([40.0, 8.0, 20.0, 5.0])
-    K = np.zeros((4, 4))
-    for i, j, k in ((0, 1, 1e2), (1, 2, 4e5), (2, 3, 1e11)):
-        e = np.zeros(4)
-        e[i], e[j] = 1.0, -1.0
-        K += k * np.outer(e, e)
+    from avi_helpers.model_io import save_model
+    K = _springs(4, ((0, 1, 1e2), (1, 2, 4e5), (2, 3, 1e11)))
     K[3, 3] += 1e12
-    path = save_model(tmp_path / "stiff.npz", M, K, [-1.0, 1.0, 0, 0], [0, 0, 1.0, 0], 1e2, 1.0, zeta=0.02)
-    G = model_plants(load_model(path))["force"]
-    mf = ModalForm(G)
+    path = save_model(tmp_path / "stiff.npz", np.diag([40.0, 8.0, 20.0, 5.0]), K, [-1.0, 1.0, 0, 0],
+                      [0, 0, 1.0, 0], 1e2, 1.0, zeta=0.02)
+    mf, s34 = _sec34_on_file(path, 0.1)
     br = balanced_reduction(mf, order=6)
     assert br["order"] == 4 and br["sys"].nstates == 4 and "numerically of order 4" in br["note"]
     assert balanced_reduction(mf, order=4)["note"] is None
-    w = 2 * np.pi * np.geomspace(0.1, 1e3, 600)
-    vb = ValueBook("test")
-    dom = dominance.dominant_set(mf, w, 6, 10, vb, tag="stiff")
-    s34 = dominance.sec34_numbers(mf, G, dom, w, vb, 10.0, engine=False)
     # both errors are at round-off: the grid maxima agree with them within the floor only
     floor = s34["grid_floor"]
     assert 0 < floor < 1e-7 and max(s34["modal"].error, s34["balanced"]["error"]) < floor
@@ -145,22 +157,10 @@ def test_balanced_reduction_clips_to_the_numerical_order_and_sec34_checks_to_rou
 def test_sec34_numbers_when_the_modes_left_out_are_not_seen_at_all(tmp_path):
     # two identical absorbers on the receiver: their antisymmetric mode is orthogonal to q, so
     # truncating it costs exactly nothing and the bound-to-error ratio is undefined, not 0/0
-    from avi_helpers.engine import dominance
-    from avi_helpers.model_io import load_model, model_plants, save_model
-    from avi_helpers.realization import ModalForm
-    from avi_helpers.values import ValueBook
-    K = np.zeros((4, 4))
-    for i, j, k in ((0, 1, 4e4), (1, 2, 1e5), (1, 3, 1e5)):
-        e = np.zeros(4)
-        e[i], e[j] = 1.0, -1.0
-        K += k * np.outer(e, e)
+    from avi_helpers.model_io import save_model
+    K = _springs(4, ((0, 1, 4e4), (1, 2, 1e5), (1, 3, 1e5)))
     K[1, 1] += 2e6
     path = save_model(tmp_path / "absorbers.npz", np.diag([40.0, 20.0, 2.0, 2.0]), K, [1.0, -1.0, 0, 0],
                       [0, 1.0, 0, 0], 4e4, 250.0, zeta=0.02)
-    G = model_plants(load_model(path))["force"]
-    mf = ModalForm(G)
-    w = 2 * np.pi * np.geomspace(1.0, 1e3, 600)
-    vb = ValueBook("test")
-    dom = dominance.dominant_set(mf, w, 6, 10, vb, tag="absorbers")
-    s34 = dominance.sec34_numbers(mf, G, dom, w, vb, 10.0, engine=False)
+    _, s34 = _sec34_on_file(path, 1.0)
     assert s34["modal"].error == 0 and "bound (38) / modal error = undefined" in repr(s34)
