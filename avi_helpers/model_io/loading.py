@@ -7,10 +7,9 @@ import os
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..modal import MechanicalSystem, zero_frequency_tol
+from ..modal import MechanicalSystem
 from ..paths import REPO_ROOT
 from ..realization import first_order_ss, frequency_response
 from .checks import MATRICES, ModelFileError, check_fields
@@ -59,6 +58,9 @@ class LoadedModel:
         from the actuator sees them (the actuator does no work on them and the damping does
         not act on them); ``system`` is then in modal coordinates (``reduced``), with every
         flexible mode kept unless a reduction was asked for.
+    rigid_kept_because : str or None
+        Why the ``n_rigid`` rigid-body modes kept could not be removed (the actuator does
+        work on them, or the damping acts on them).
     damping : {"C", "zeta", "none"}
         Where the damping came from.
     sparse : bool
@@ -85,6 +87,7 @@ class LoadedModel:
     f_correction_hz: float = None
     n_rigid: int = 0
     n_rigid_removed: int = 0
+    rigid_kept_because: str = None
     damping: str = "none"
     sparse: bool = False
     basis: np.ndarray = field(default=None, repr=False)
@@ -292,12 +295,7 @@ def model_plants(model, outputs=("force", "accel")):
     if model.n_rigid:
         # poles at s = 0, whatever round-off makes of them (a double root splits into
         # +-1e-6 i with a real part that can look like damping)
-        sysm = model.system
-        lam, Phi = sla.eigh(sysm.K, sysm.M)
-        R = Phi[:, lam <= zero_frequency_tol(max(abs(lam).max(), np.finfo(float).tiny), lam.size)]
-        why = ("the actuator does work on them (q^T phi is not 0: it pushes the structure as a "
-               "whole)" if np.linalg.norm(R.T @ sysm.q) > 1e-8 * np.linalg.norm(Phi.T @ sysm.q)
-               else "C acts on them (a damper on the rigid-body motion)")
+        why = model.rigid_kept_because or "nothing removes them"
         raise ModelFileError(model.source, f"K has {model.n_rigid} rigid-body (zero-frequency) "
                                            f"mode(s) and {why}, so the plants have poles at "
                                            "s = 0, unsuitable for the H-infinity norms, Gramians "

@@ -36,7 +36,8 @@ def _normalise_signs(T):
 
 def _free_rigid_modes(lam, T, q, Cm):
     """The rigid-body columns of an M-orthonormal modal basis ``T`` (``lam == 0``) that no
-    transfer function from the actuator sees, as a boolean mask (all False if there are none).
+    transfer function from the actuator sees, as a boolean mask (all False if there are none),
+    and why rigid-body columns are kept (None if none is).
 
     They can be removed exactly when the actuator does no work on any of them
     (``T_r^T q = 0``, an actuator acting between two parts of a free structure) and the
@@ -49,13 +50,14 @@ def _free_rigid_modes(lam, T, q, Cm):
     """
     rigid = np.asarray(lam) == 0.0
     if not rigid.any():
-        return rigid
+        return rigid, None
     qm = T.T @ q
     if np.linalg.norm(qm[rigid]) > _RIGID_RTOL * np.linalg.norm(qm):
-        return np.zeros_like(rigid)
+        return np.zeros_like(rigid), ("the actuator does work on them (q^T phi is not 0: it "
+                                      "pushes the structure as a whole)")
     if Cm is not None and np.abs(Cm[:, rigid]).max() > _RIGID_RTOL * np.abs(Cm).max():
-        return np.zeros_like(rigid)
-    return rigid
+        return np.zeros_like(rigid), "C acts on them (a damper on the rigid-body motion)"
+    return rigid, None
 
 
 
@@ -119,7 +121,7 @@ def _reduce(path, f, lam, Phi, lam_max, solve_shift, solve_M, static_correction)
     else:
         Cr = np.zeros((nr, nr))
         damping = "none"
-    free = _free_rigid_modes(lam_r, T, q, Cr)
+    free, why = _free_rigid_modes(lam_r, T, q, Cr)
     keep = ~free
     T, lam_r, omega, Cr = T[:, keep], lam_r[keep], omega[keep], Cr[np.ix_(keep, keep)]
     if free.any():
@@ -133,7 +135,8 @@ def _reduce(path, f, lam, Phi, lam_max, solve_shift, solve_M, static_correction)
                   dof_labels=labels)
     rec = dict(reduced=True, n_modes=m_kept, f_max_hz=f_top, static_correction=corrected,
                f_correction_hz=float(omega[-1] / (2 * np.pi)) if corrected else None,
-               n_rigid=n_rigid - n_free, n_rigid_removed=n_free, damping=damping, basis=T)
+               n_rigid=n_rigid - n_free, n_rigid_removed=n_free, rigid_kept_because=why,
+               damping=damping, basis=T)
     return arrays, rec
 
 
@@ -168,34 +171,22 @@ def reduce_dense(path, f, n_modes, f_max_hz, static_correction):
         if f["zeta"] is not None:
             z = zeta_for(path, f["zeta"], n, n, "full")
             MP = M @ Phi
-            C = (MP * (2 * z * np.sqrt(lam_z))) @ MP.T
+            C_phys = (MP * (2 * z * np.sqrt(lam_z))) @ MP.T
             damping = "zeta"
         elif C is None:
-            C = np.zeros((n, n))
+            C_phys = np.zeros((n, n))
             damping = "none"
         else:
-            damping = "C"
-        f_top = float(np.sqrt(lam_z.max()) / (2 * np.pi))
-        Cm = Phi.T @ C @ Phi
-        free = _free_rigid_modes(lam_z, Phi, f["q"], Cm)
-        if free.any():
-            # an exact change to the coordinates of the flexible modes (all of them kept)
-            keep = ~free
-            T = _normalise_signs(Phi[:, keep])
-            Cr = T.T @ C @ T
-            arrays = dict(M=np.eye(T.shape[1]), C=0.5 * (Cr + Cr.T), K=np.diag(lam_z[keep]),
-                          q=T.T @ f["q"], v=T.T @ f["v"],
-                          dof_labels=[f"mode {i + 1} ({np.sqrt(x) / (2 * np.pi):.4g} Hz)"
-                                      for i, x in enumerate(lam_z[keep])])
-            _sensor_sees_a_mode(path, arrays["v"], f["v"], M)
-            rec = dict(reduced=True, n_modes=int(keep.sum()), f_max_hz=f_top,
-                       n_rigid=0, n_rigid_removed=int(free.sum()), damping=damping, basis=T)
+            C_phys, damping = C, "C"
+        free, why = _free_rigid_modes(lam_z, Phi, f["q"], Phi.T @ C_phys @ Phi)
+        if not free.any():
+            arrays = dict(M=M, C=C_phys, K=K, q=f["q"], v=f["v"], dof_labels=f["dof_labels"])
+            rec = dict(reduced=False, n_modes=n, f_max_hz=float(np.sqrt(lam_z.max()) / (2 * np.pi)),
+                       n_rigid=int(np.count_nonzero(lam_z == 0)), rigid_kept_because=why,
+                       damping=damping)
             return arrays, rec
-        arrays = dict(M=M, C=C, K=K, q=f["q"], v=f["v"], dof_labels=f["dof_labels"])
-        rec = dict(reduced=False, n_modes=n, f_max_hz=f_top,
-                   n_rigid=int(np.count_nonzero(lam_z == 0)), damping=damping)
-        return arrays, rec
-    if f_max_hz is not None:
+        m = n        # a free structure: the coordinates of its modes, every one kept (exact)
+    elif f_max_hz is not None:
         m = int(np.count_nonzero(lam_z <= (2 * np.pi * f_max_hz) ** 2))
         _check_mode_count(path, m, f_max_hz, n)
     else:
