@@ -33,7 +33,7 @@ from .modal import MechanicalSystem
 
 __all__ = ["disturbance_load", "excitation_load", "disturbance_reach", "disturbance_plant",
            "closed_loop_disturbance", "discretize_foh", "simulate", "Sweep", "engine_order_sweep", "amplitude_spectrum", "band_energy_db",
-           "frf_matrices", "RunUp", "simulate_run_up", "SETTLED_RTOL"]
+           "frf_matrices", "RunUp", "simulate_run_up", "SETTLED_RTOL", "SETTLED_WINDOW_S"]
 
 #: A record has died out when its last ``SETTLED_WINDOW_S`` seconds carry less than this
 #: fraction of its energy (every output of every loop simulated). The ringing cut off at the
