@@ -62,13 +62,15 @@ def check_rates(sample_rate_hz, prewarp_hz):
     return fs, fp
 
 
-def check_band(band_hz):
+def check_band(band_hz, name="band_hz"):
+    """``(lo, hi)`` as floats from a band in Hz; a ValueError names ``name`` unless
+    ``0 < lo < hi`` (finite)."""
     try:
         lo, hi = (float(x) for x in band_hz)
     except (TypeError, ValueError):
-        raise ValueError(f"band_hz must be two frequencies (lo, hi) in Hz, got {band_hz!r}") from None
+        raise ValueError(f"{name} must be two frequencies (lo, hi) in Hz, got {band_hz!r}") from None
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
-        raise ValueError(f"band_hz must satisfy 0 < lo < hi (finite), got ({lo}, {hi})")
+        raise ValueError(f"{name} must satisfy 0 < lo < hi (finite), got ({lo}, {hi})")
     return lo, hi
 
 

@@ -102,12 +102,12 @@ def sample_factors(n, n_params, spread=0.2, seed=0):
     ``numpy.random.default_rng(seed)``, so a seed fixes the study.
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n (number of plants) must be a positive integer, got {n!r}")
+        raise ValueError(f"n (the number of plants, notebook 05's mc_n) must be a positive integer, got {n!r}")
     if isinstance(n_params, bool) or not isinstance(n_params, (int, np.integer)) or n_params < 1:
         raise ValueError(f"n_params must be a positive integer, got {n_params!r}")
     spread = float(spread)
     if not (np.isfinite(spread) and 0.0 <= spread < 1.0):
-        raise ValueError(f"spread must lie in [0, 1) (a relative half-width), got {spread}")
+        raise ValueError(f"spread (notebook 05's mc_spread) must lie in [0, 1) (a relative half-width), got {spread}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)

@@ -72,9 +72,12 @@ def test_03_on_the_example_plate_file_reduced_by_the_loader(tmp_path):
     _check_03(v)
 
 
-def test_03_refuses_a_subframe_without_flexible_modes_at_once(tmp_path):
-    # n_flex = 0 is the rigid-subframe model itself: nothing to compare, refused in the first cell
-    status = reproduce.run(["03"], params=dict(CHEAP_03, n_flex=0), output_dir=tmp_path / "out",
+@pytest.mark.parametrize("bad, message", [
+    (dict(n_flex=0), "n_flex must be an integer of at least 1, got 0"),   # the rigid-subframe model itself
+    (dict(band=[500.0, 5000.0]), "band (500.0, 5000.0) must lie within f_min..f_max = 1..3000 Hz"),
+], ids=["n_flex0", "band-beyond-f_max"])
+def test_03_refuses_bad_parameters_in_its_first_cell(tmp_path, bad, message):
+    status = reproduce.run(["03"], params=dict(CHEAP_03, **bad), output_dir=tmp_path / "out",
                            html=False, progress=False, log=lambda *a: None)
     (err,) = status.values()
-    assert err.startswith("cell 4: ValueError: n_flex must be an integer of at least 1, got 0"), err
+    assert err.startswith(f"cell 4: ValueError: {message}"), err
