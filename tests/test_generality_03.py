@@ -23,7 +23,7 @@ def two_dof_file(tmp_path_factory):
 NB03_ENGINE = {
     "flex12-order6": dict(n_flex=12, n_reduced=6, n_candidates=8),
     "soft-mounts": dict(sweep_c=[150.0], damping_factors=[0.5], much_smaller=5.0,
-                        band=[30.0, 600.0]),
+                        band=[30.0, 600.0], f_max=500.0),        # the band clipped to 30-500 Hz
     "order10": dict(n_reduced=10, n_candidates=12, much_smaller=20.0, f_max=2000.0),
 }
 
@@ -37,7 +37,10 @@ def _check_03(v):
 
 @pytest.mark.parametrize("params", NB03_ENGINE.values(), ids=NB03_ENGINE.keys())
 def test_03_engine_non_paper_parameters(tmp_path, params):
-    data, v, _ = run_notebook(tmp_path, "03", dict(CHEAP_03, **params))
+    data, v, text = run_notebook(tmp_path, "03", dict(CHEAP_03, **params))
+    # a band beyond f_max is clipped to it, with a note
+    beyond = params.get("band", (20.0, 1000.0))[1] > params.get("f_max", 3000.0)
+    assert ("reaches beyond the plotted range" in text) == beyond
     assert v["n_reduced_used"] == params.get("n_reduced", 8)
     assert v["much_smaller"] == params.get("much_smaller", 10.0)
     _check_03(v)
@@ -74,8 +77,8 @@ def test_03_on_the_example_plate_file_reduced_by_the_loader(tmp_path):
 
 @pytest.mark.parametrize("bad, message", [
     (dict(n_flex=0), "n_flex must be an integer of at least 1, got 0"),   # the rigid-subframe model itself
-    (dict(band=[500.0, 5000.0]), "band (500.0, 5000.0) must lie within f_min..f_max = 1..3000 Hz"),
-], ids=["n_flex0", "band-beyond-f_max"])
+    (dict(band=[4000.0, 5000.0]), "band (4000.0, 5000.0) must overlap f_min..f_max = 1..3000 Hz"),
+], ids=["n_flex0", "band-above-f_max"])
 def test_03_refuses_bad_parameters_in_its_first_cell(tmp_path, bad, message):
     status = reproduce.run(["03"], params=dict(CHEAP_03, **bad), output_dir=tmp_path / "out",
                            html=False, progress=False, log=lambda *a: None)
