@@ -184,6 +184,17 @@ def test_feasible_order_clips_to_what_the_modes_allow(flex):
     assert order <= 6 and n_cand == 3 and "not possible" in note
 
 
+def test_dominant_sweep_takes_the_candidates_and_clips_per_variant(params, tmp_path, monkeypatch):
+    # a 24-state set needs more than the default 10 candidates (10 modes give at most 20 states)
+    from avi_helpers.engine.analysis import dominant_sweep
+    monkeypatch.setenv("AVI_REPRO_CACHE_DIR", str(tmp_path))
+    f = np.geomspace(1, 3000, 300)
+    wide, narrow = (dominant_sweep(params, [{}], f, n_states=24, n_candidates=nc)[0] for nc in (14, 10))
+    assert wide["n_states"] == 24 and wide["note"] == "" and 2 * len(wide["keep"]) >= 24
+    assert narrow["n_states"] <= 20 and len(narrow["keep"]) <= 10
+    assert "reduction order 24 is not possible" in narrow["note"]
+
+
 def test_dominant_mode_selection_is_best_among_candidates(flex):
     """The selected set's grid error equals its modal-truncation error and no candidate swap beats it."""
     from avi_helpers.engine.analysis import select_dominant_modes

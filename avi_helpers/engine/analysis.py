@@ -318,7 +318,7 @@ def balanced_reduction(mf, order=8, tol=1e-10, rtol=1e-12):
             "note": note}
 
 
-def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):
+def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31", n_candidates=10):
     """Dominant modes and Sec. 3.4 errors for modified parameters.
 
     Parameters
@@ -329,23 +329,25 @@ def dominant_sweep(params, settings, f_hz, n_states=8, criterion="eq31"):
         Each maps parameter paths (as for :func:`~avi_helpers.engine.set_value`) to values.
     f_hz : array_like
         Frequency grid (Hz) for the selection (refined around the model's resonances).
-    n_states, criterion
-        As for :func:`select_dominant_modes`.
+    n_states, criterion, n_candidates
+        As for :func:`select_dominant_modes`; ``n_states`` and ``n_candidates`` are clipped
+        per setting to what its model allows (:func:`feasible_order`).
 
     Returns
     -------
     list of dict
         Per setting: ``keep`` (zero-based), ``characters``, ``f_hz`` of the kept modes,
-        ``error`` (eq. (31)) and ``bound`` (eq. (38)) of the modal truncation.
+        ``error`` (eq. (31)) and ``bound`` (eq. (38)) of the modal truncation, ``n_states``
+        (the order used) and ``note`` (why it was clipped, or "").
     """
     inputs = {"params": params, "settings": list(settings), "f_hz": np.asarray(f_hz, dtype=float),
-              "n_states": int(n_states), "criterion": criterion}
+              "n_states": int(n_states), "criterion": criterion, "n_candidates": int(n_candidates)}
     return cached("dominant_sweep", inputs,
-                  lambda: _dominant_sweep(params, settings, f_hz, n_states, criterion),
+                  lambda: _dominant_sweep(params, settings, f_hz, n_states, criterion, n_candidates),
                   check=lambda r: isinstance(r, list) and len(r) == len(settings))
 
 
-def _dominant_sweep(params, settings, f_hz, n_states, criterion):
+def _dominant_sweep(params, settings, f_hz, n_states, criterion, n_candidates):
     from ..reduction import modal_truncation
     from ..realization import ModalForm
     from .classify import classify_modes
@@ -358,8 +360,10 @@ def _dominant_sweep(params, settings, f_hz, n_states, criterion):
         mf = ModalForm(first_order_ss(m.system, "force"))
         f = np.unique(np.concatenate([np.asarray(f_hz, float), np.concatenate(
             [np.linspace(0.95 * fr, 1.05 * fr, 60) for fr in mf.f_damped_hz if fr > 0.5])]))
-        keep, _, _ = select_dominant_modes(mf, 2 * np.pi * f, n_states, criterion)
+        order, n_cand, note = feasible_order(mf, 2 * np.pi * f, n_states, n_candidates)
+        keep, _, _ = select_dominant_modes(mf, 2 * np.pi * f, order, criterion, n_candidates=n_cand)
         mt = modal_truncation(mf, keep)
         out.append({"keep": keep, "characters": classify_modes(m, mf.poles[keep]),
-                    "f_hz": mf.f_hz[keep].tolist(), "error": mt.error, "bound": mt.bound})
+                    "f_hz": mf.f_hz[keep].tolist(), "error": mt.error, "bound": mt.bound,
+                    "n_states": order, "note": note})
     return out

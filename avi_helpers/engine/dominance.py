@@ -47,7 +47,7 @@ def dominant_set(mf, w, n_reduced, n_candidates, vb, table=None, tag="engine"):
 
     ``table`` is the :func:`~avi_helpers.engine.report.table1_comparison` section on the
     engine (our modes, Table 1 and their pairing), None on a model file. Data: ``n_red``,
-    ``keep``, ``ranking``, ``T`` (per-mode ``h_r^ss`` on ``w``), ``H1D``, ``HS1``, ``HS2``,
+    ``n_cand`` (the orders used), ``keep``, ``ranking``, ``T`` (per-mode ``h_r^ss`` on ``w``), ``H1D``, ``HS1``, ``HS2``,
     ``peak``, ``clip_note``. Records ``dominant_modes``, ``n_reduced_used`` and, on the engine,
     the Table 1 partners, the members' peaks and the verdict ``eq37_dominant_set``.
     """
@@ -63,8 +63,8 @@ def dominant_set(mf, w, n_reduced, n_candidates, vb, table=None, tag="engine"):
     H1D = T.sum(axis=0)
     HS1 = T[keep].sum(axis=0)
     peak = np.abs(T).max(axis=1)
-    sec.data.update(n_red=n_red, keep=keep, ranking=ranking, T=T, H1D=H1D, HS1=HS1, HS2=H1D - HS1, peak=peak,
-                    clip_note=clip_note)
+    sec.data.update(n_red=n_red, n_cand=n_cand, keep=keep, ranking=ranking, T=T, H1D=H1D, HS1=HS1, HS2=H1D - HS1,
+                    peak=peak, clip_note=clip_note)
     if table is not None:
         ours, paper, pair = table["ours"], table["paper"], table["pair"]
         paper_set = paper_number("eq37_dominant_modes")
@@ -224,9 +224,11 @@ def _get(tree, path):
     return node
 
 
-def damping_variants(params, factors, f_hz, n_states, vb):
+def damping_variants(params, factors, f_hz, n_states, vb, n_candidates=10):
     """The dominant set rerun with each damping group of :data:`DAMPING_GROUPS` (and all of them
-    together) scaled by each of ``factors``; nothing else changed, nothing refitted.
+    together) scaled by each of ``factors``; nothing else changed, nothing refitted. The set
+    has ``n_states`` states among the ``n_candidates`` leading modes (those of
+    :func:`dominant_set`), clipped with a note where a variant allows fewer.
 
     Records ``dominant_set_damping_variants_unchanged``.
     """
@@ -238,8 +240,11 @@ def damping_variants(params, factors, f_hz, n_states, vb):
         for fac in factors:
             labels.append(f"{name} x {fac:g}")
             settings.append({p_: scale(_get(pv, p_), fac) for p_ in paths})
-    ds = dominant_sweep(params, settings, f_hz, n_states=n_states)
+    ds = dominant_sweep(params, settings, f_hz, n_states=n_states, n_candidates=n_candidates)
     sec = Section(variants=ds)
+    for lab, d in zip(labels, ds):
+        if d["note"]:
+            sec.text(f"note ({lab}): {d['note']}")
     sec.table(["damping changed", "dominant modes (ours: number, character, f0)", "error (31)", "bound (38)"],
               [[lab, ", ".join(f"{r + 1} {ch} {fr:.0f} Hz" for r, ch, fr in zip(d["keep"], d["characters"], d["f_hz"])),
                 f"{d['error']:.3e}", f"{d['bound']:.3e}"] for lab, d in zip(labels, ds)])
