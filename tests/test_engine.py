@@ -184,6 +184,26 @@ def test_feasible_order_clips_to_what_the_modes_allow(flex):
     assert order <= 6 and n_cand == 3 and "not possible" in note
 
 
+def test_subset_search_stays_within_its_budget(flex):
+    # every candidate as asked (n_candidates = 100) would be 111930 subsets of 8 states: the
+    # search uses fewer leading modes, says so, and the counts agree with an enumeration
+    from itertools import combinations
+    from avi_helpers.engine.analysis import SUBSET_BUDGET, feasible_order, n_subsets, select_dominant_modes
+    mf = ModalForm(first_order_ss(flex.system, "force"))
+    w = 2 * np.pi * np.geomspace(1, 3000, 400)
+    rank = np.argsort(-np.abs(mf.frf(w, per_mode=True)).max(axis=1))
+    size = [mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes)]
+    for nc, ns in ((10, 8), (14, 5), (43, 3)):
+        brute = sum(1 for k in range(1, ns + 1) for sub in combinations(rank[:nc], k)
+                    if sum(size[i] for i in sub) == ns)
+        assert n_subsets(mf, rank[:nc], ns) == brute
+    order, n_cand, note = feasible_order(mf, w, 8, 100)
+    assert order == 8 and n_subsets(mf, rank[:n_cand], 8) <= SUBSET_BUDGET < n_subsets(mf, rank[:n_cand + 1], 8)
+    assert "using 43" in note and f"more than the {SUBSET_BUDGET} searched" in note
+    with pytest.raises(ValueError, match="subsets of the 43 leading modes have 8 states, more than"):
+        select_dominant_modes(mf, w, 8, "eq31", n_candidates=43)
+
+
 def test_dominant_sweep_takes_the_candidates_and_clips_per_variant(params, tmp_path, monkeypatch):
     # a 24-state set needs more than the default 10 candidates (10 modes give at most 20 states)
     from avi_helpers.engine.analysis import dominant_sweep

@@ -17,6 +17,7 @@ from .parameters import plain, set_value
 from .subframe import frame_nodes
 
 __all__ = ["frf", "max_rel_diff", "damping_shares", "feasible_order", "select_dominant_modes", "mode_direction",
+           "SUBSET_BUDGET", "n_subsets",
            "actuator_positions", "move_actuator", "flex_rigid_sweep", "pole_zero_cancellation",
            "balanced_reduction", "dominant_sweep"]
 
@@ -62,6 +63,33 @@ def damping_shares(model, n_modes=12):
     return out
 
 
+#: Most subsets :func:`select_dominant_modes` tries (each one an evaluation on the grid); beyond
+#: it :func:`feasible_order` searches among fewer candidates, with a note.
+SUBSET_BUDGET = 4000
+
+
+def _sizes(mf, modes):
+    """``(ones, twos)``: how many of ``modes`` are real poles (one state) and complex pairs."""
+    size = [mf.states(r).stop - mf.states(r).start for r in modes]
+    return size.count(1), size.count(2)
+
+
+def n_subsets(mf, modes, n_states):
+    """How many subsets of ``modes`` have exactly ``n_states`` states (the subsets
+    :func:`select_dominant_modes` tries)."""
+    from math import comb
+    a, b = _sizes(mf, modes)
+    return sum(comb(b, j) * comb(a, n_states - 2 * j) for j in range(min(b, n_states // 2) + 1)
+               if n_states - 2 * j <= a)
+
+
+def _orders(mf, cand, total):
+    """The state counts of the non-empty subsets of ``cand``, below ``total``, ascending."""
+    a, b = _sizes(mf, cand)
+    return sorted({i + 2 * j for i in range(a + 1) for j in range(b + 1)} - {0}
+                  & set(range(1, total)))
+
+
 def feasible_order(mf, w, n_states, n_candidates=10):
     """The reduction order closest to ``n_states`` that a subset of the leading modes can have.
 
@@ -69,8 +97,10 @@ def feasible_order(mf, w, n_states, n_candidates=10):
     mode has two states, a real pole one) must leave at least one mode out, and a balanced
     truncation must have fewer states than the model. Returns the largest feasible order
     ``<= n_states`` (or the smallest feasible one if none is that small), the number of
-    candidates actually available, and a note (empty if nothing was clipped). The modes are
-    ranked on the grid ``w`` (rad/s) as :func:`select_dominant_modes` ranks them.
+    candidates actually used, and a note (empty if nothing was clipped). The modes are
+    ranked on the grid ``w`` (rad/s) as :func:`select_dominant_modes` ranks them. Where
+    searching every subset of that order would try more than :data:`SUBSET_BUDGET` of
+    them, fewer candidates are used.
 
     Returns
     -------
@@ -78,28 +108,35 @@ def feasible_order(mf, w, n_states, n_candidates=10):
     n_cand : int
     note : str
     """
-    from itertools import combinations
     n_states, n_candidates = int(n_states), int(n_candidates)
     if n_states < 1 or n_candidates < 1:
         raise ValueError(f"n_states and n_candidates must be >= 1, got {n_states}, {n_candidates}")
-    size = [mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes)]
     if mf.n_modes < 2:
         raise ValueError("the model has a single mode: there is nothing to truncate")
-    n_cand = min(n_candidates, mf.n_modes)
+    total = sum(mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes))
     peaks = np.abs(mf.frf(np.asarray(w, float), per_mode=True)).max(axis=1)
-    cand = np.argsort(-peaks)[:n_cand]
-    total = sum(size)
-    sums = {sum(size[i] for i in sub) for k in range(1, n_cand + 1)
-            for sub in combinations(cand, k) if k < mf.n_modes}
-    sums = sorted(s for s in sums if s < total)
-    below = [s for s in sums if s <= n_states]
-    order = below[-1] if below else sums[0]
+    ranking = np.argsort(-peaks)
+    n_cand = min(n_candidates, mf.n_modes)
     notes = []
     if n_cand < n_candidates:
         notes.append(f"{n_candidates} candidate modes requested, the model has {mf.n_modes}: using {n_cand}")
+    first = None
+    while True:
+        sums = _orders(mf, ranking[:n_cand], total)
+        below = [x for x in sums if x <= n_states]
+        order = below[-1] if below else sums[0]
+        count = n_subsets(mf, ranking[:n_cand], order)
+        first = count if first is None else first
+        if count <= SUBSET_BUDGET or n_cand <= 2:
+            break
+        n_cand -= 1
+    if n_cand < min(n_candidates, mf.n_modes):
+        notes.append(f"the {min(n_candidates, mf.n_modes)} candidate modes have {first} subsets of {order} states, "
+                     f"more than the {SUBSET_BUDGET} searched: using the {n_cand} leading modes ({count} subsets)")
     if order != n_states:
+        shown = str(sums) if len(sums) <= 12 else f"{sums[0]} to {sums[-1]}"
         notes.append(f"reduction order {n_states} is not possible for this model (it has {total} states; "
-                     f"subsets of its {n_cand} leading modes have {sums} states): using {order}")
+                     f"subsets of its {n_cand} leading modes have {shown} states): using {order}")
     return order, n_cand, "; ".join(notes)
 
 
@@ -145,6 +182,10 @@ def select_dominant_modes(mf, w, n_states=8, criterion="eq14", n_candidates=10):
     total = terms.sum(axis=0)
     ranking = np.argsort(-np.abs(terms).max(axis=1))
     cand = ranking[:n_candidates]
+    count = n_subsets(mf, cand, n_states)
+    if count > SUBSET_BUDGET:
+        raise ValueError(f"{count} subsets of the {len(cand)} leading modes have {n_states} states, more than "
+                         f"the {SUBSET_BUDGET} searched: use fewer candidates (feasible_order chooses how many)")
     best, best_err = None, np.inf
     for k in range(1, n_states + 1):
         for sub in combinations(cand, k):
