@@ -536,6 +536,11 @@ def test_model_plants(tmp_path):
     with pytest.raises(ModelFileError, match=r"undamped.npz: the force plant has 60 undamped "
                                              r"pole\(s\)"):
         model_plants(load_model(p))
+    d = small()                                 # negative damping: growing poles, said so
+    p = save_model(tmp_path / "negative.npz", **dict(d, C=-d["C"], c=0.0))
+    with pytest.raises(ModelFileError, match=r"negative.npz: the force plant has \d+ unstable pole\(s\) .* "
+                                             r"C is not positive semi-definite \(negative damping\)"):
+        model_plants(load_model(p))
 
 
 def test_reduction_error_convergence():

@@ -310,6 +310,14 @@ def model_plants(model, outputs=("force", "accel")):
         # a pole counts as damped if its damping ratio -Re/|lambda| exceeds 1e-9 (round-off
         # scatters undamped poles to either side of the axis); poles at 0 never do
         bad = lam.real >= -_DAMPED_RTOL * np.maximum(mag, 1e-12 * max(mag.max(), 1.0))
+        growing = lam.real > _DAMPED_RTOL * np.maximum(mag, 1e-12 * max(mag.max(), 1.0))
+        if np.any(growing) and model.damping == "C":
+            raise ModelFileError(model.source, f"the {out} plant has {int(growing.sum())} "
+                                               "unstable pole(s) (largest real part "
+                                               f"{lam.real.max():.3g}, damping ratio down to "
+                                               f"{(-lam.real / np.maximum(mag, 1e-300)).min():.3g}): "
+                                               "C is not positive semi-definite (negative "
+                                               "damping); check its sign", "C")
         if np.any(bad):
             raise ModelFileError(model.source, f"the {out} plant has {int(bad.sum())} "
                                                "undamped pole(s) (damping ratio below "
