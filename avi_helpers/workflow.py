@@ -98,7 +98,8 @@ def check_design_spec(spec, source="the specification"):
     text. Entries the shipped file does not have are allowed; documentation entries
     (``_about``, ``*note``, ``source``) are not checked. Besides: every frequency band
     ``[lo, hi]`` must have ``0 < lo < hi``, the evaluation grid ``0 < f_min_hz < f_max_hz``
-    and ``n_freq >= 2``, the band of (40) within that grid and its ``sf_low_f_hz`` above the grid's bottom, every number of the weights (``weights_base``, ``elliptic``) must be
+    and ``n_freq >= 2``, the band of (40) within that grid, ``evaluation.outband_hz`` inside it and
+    ``sf_low_f_hz`` above its bottom, every number of the weights (``weights_base``, ``elliptic``) must be
     positive,
     ``synthesis.gamma_factor >= 1`` and ``0 < synthesis.rtol < 1``.
     """
@@ -143,6 +144,10 @@ def check_design_spec(spec, source="the specification"):
     grid = f"the evaluation grid {ev['f_min_hz']!r}-{ev['f_max_hz']!r} Hz (evaluation.f_min_hz, f_max_hz)"
     if not ev["f_min_hz"] <= lo < hi <= ev["f_max_hz"]:
         raise ValueError(f"{source}: 'spec_40.band_hz' {[lo, hi]!r} must lie within {grid}")
+    olo, ohi = ev["outband_hz"]
+    if not ev["f_min_hz"] < olo < ohi < ev["f_max_hz"]:
+        raise ValueError(f"{source}: 'evaluation.outband_hz' {[olo, ohi]!r} must lie inside {grid}: |S| is judged "
+                         "below its lower and above its upper edge")
     if not spec["spec_40"]["sf_low_f_hz"] > ev["f_min_hz"]:
         raise ValueError(f"{source}: 'spec_40.sf_low_f_hz' {spec['spec_40']['sf_low_f_hz']!r} must lie above the "
                          f"bottom of {grid}: |S F| is judged below it")

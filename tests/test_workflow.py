@@ -196,6 +196,7 @@ def _set(path, value):
     (_set(["evaluation", "n_freq"], 1), "at least 2"),
     (_set(["spec_40", "band_hz"], [2500.0, 3000.0]), "'spec_40.band_hz' .* must lie within the evaluation grid"),
     (_set(["spec_40", "sf_low_f_hz"], 0.5), "'spec_40.sf_low_f_hz' 0.5 must lie above the bottom of the evaluation grid"),
+    (_set(["evaluation", "outband_hz"], [0.5, 3000.0]), "'evaluation.outband_hz' .* must lie inside the evaluation grid"),
     (_set(["elliptic", "W2_floor"], 0.0), "'elliptic.W2_floor' must be positive"),
     (_set(["weights_base", "W1", "g_band"], -40.0), "must be positive"),
     (_set(["synthesis", "gamma_factor"], 0.9), "gamma_factor"),
