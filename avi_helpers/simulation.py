@@ -36,10 +36,11 @@ __all__ = ["disturbance_load", "excitation_load", "disturbance_reach", "disturba
            "frf_matrices", "RunUp", "simulate_run_up", "SETTLED_RTOL", "SETTLED_WINDOW_S"]
 
 #: A record has died out when its last ``SETTLED_WINDOW_S`` seconds carry less than this
-#: fraction of its energy (every output of every loop simulated). The ringing cut off at the
-#: end leaks into the spectrum with about the square root of its energy: at 1e-6 the in-band
-#: energies of a 0.2 %-damped oscillator follow ``H D`` to 0.02 dB, at 2e-5 only to 0.13 dB.
-SETTLED_RTOL = 1e-6
+#: fraction of its energy in the band judged (every output of every loop simulated). The
+#: ringing cut off at the end leaks into the spectrum with about the square root of its
+#: energy: at 2e-5 the in-band energies of a 0.2 %-damped oscillator missed ``H D`` by
+#: 0.13 dB, at 8e-9 by 0.014 dB.
+SETTLED_RTOL = 1e-5
 SETTLED_WINDOW_S = 0.1
 
 
@@ -342,9 +343,10 @@ def engine_order_sweep(fs, f_start, f_end, duration, amplitude=100.0, f_ref=100.
 @dataclass
 class RunUp:
     """Loops simulated through one run-up: the excitation ``sweep``, each loop's outputs
-    ``y`` (in the order given), the ``tail`` used (s), ``residual`` (the largest fraction of a
-    record's energy in its last :data:`SETTLED_WINDOW_S` seconds) and ``settled``
-    (``residual < SETTLED_RTOL``: the responses died out inside the records)."""
+    ``y`` (in the order given), the ``tail`` used (s), ``residual`` (the largest energy of a
+    record's last :data:`SETTLED_WINDOW_S` seconds relative to its energy in the band
+    judged) and ``settled`` (``residual < SETTLED_RTOL``: the responses died out inside the
+    records)."""
 
     sweep: Sweep
     y: list
@@ -353,23 +355,34 @@ class RunUp:
     settled: bool
 
 
-def _tail_energy_fraction(y, fs):
+def _tail_energy_fraction(y, fs, band_hz=None):
     n = max(1, int(round(SETTLED_WINDOW_S * fs)))
-    e = np.sum(y ** 2, axis=0)
+    if band_hz is None:
+        e = np.sum(y ** 2, axis=0)
+    else:                      # Parseval over the band's bins of the one-sided spectrum
+        fk = np.fft.rfftfreq(y.shape[0], 1.0 / fs)
+        m = (fk >= band_hz[0]) & (fk <= band_hz[1])
+        e = 2.0 * np.sum(np.abs(np.fft.rfft(y, axis=0)[m]) ** 2, axis=0) / y.shape[0]
     last = np.sum(y[-n:] ** 2, axis=0)
-    live = e > 0
-    return float((last[live] / e[live]).max()) if live.any() else 0.0
+    live = np.any(y != 0, axis=0)
+    if not live.any():
+        return 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(np.max(np.where(e[live] > 0, last[live] / e[live], np.inf)))
 
 
-def simulate_run_up(loops, fs, f_start, f_end, duration, *, tails=(1.0, 4.0, 16.0), **sweep_kw):
+def simulate_run_up(loops, fs, f_start, f_end, duration, *, band_hz=None, tails=(1.0, 4.0, 16.0),
+                    **sweep_kw):
     """Simulate each of ``loops`` through the run-up of :func:`engine_order_sweep` (``fs``,
     ``f_start``, ``f_end``, ``duration`` and ``sweep_kw``), with the first of ``tails`` (s of
-    rest after it) after which every response has died out.
+    rest after it) after which every response has died out, relative to its energy in
+    ``band_hz`` (the band whose spectra are judged; default: the whole record).
 
     A lightly damped loop rings for about ``1 / (zeta omega)``: cut off inside the record,
-    its spectrum is no longer ``H D``. If the longest tail is not enough, the records of that
-    tail are returned with ``settled`` False, and a comparison of their spectra with the
-    frequency responses does not apply.
+    its spectrum is no longer ``H D``, and the leak matters against the energy in the band
+    judged (small when the run-up lies mostly outside it). If the longest tail is not
+    enough, the records of that tail are returned with ``settled`` False, and a comparison
+    of their spectra with the frequency responses does not apply.
 
     Returns
     -------
@@ -381,7 +394,7 @@ def simulate_run_up(loops, fs, f_start, f_end, duration, *, tails=(1.0, 4.0, 16.
     for tail in tails:
         sw = engine_order_sweep(fs, f_start, f_end, duration, tail=tail, **sweep_kw)
         ys = [simulate(sys, sw.d, fs) for sys in loops]
-        residual = max(_tail_energy_fraction(y, fs) for y in ys)
+        residual = max(_tail_energy_fraction(y, fs, band_hz) for y in ys)
         if residual < SETTLED_RTOL:
             break
     return RunUp(sweep=sw, y=ys, tail=tail, residual=residual, settled=residual < SETTLED_RTOL)

@@ -239,5 +239,10 @@ def test_simulate_run_up_extends_the_tail_until_the_responses_die_out():
         band = (f[1:] > 30) & (f[1:] < 70)
         err = abs(sim.band_energy_db(f[1:][band], Y[1:][band], 30, 70) - sim.band_energy_db(f[1:][band], H[band] * D[1:][band], 30, 70))
         assert (err < 0.1) == close, (tail, err)
+    # a run-up above the band judged: against the little energy it leaves in the band, the
+    # ringing at the end of a short record matters, so the record is lengthened
+    for band, tail in ((None, 0.5), ((30.0, 70.0), 16.0)):
+        run = sim.simulate_run_up([light], 2000.0, 300.0, 400.0, 0.5, band_hz=band, tails=(0.5, 16.0), **kw)
+        assert run.tail == tail and run.settled
     with pytest.raises(ValueError, match="tails must be non-negative"):
         sim.simulate_run_up([light], 2000.0, 20.0, 80.0, 0.5, tails=(), **kw)
