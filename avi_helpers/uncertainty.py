@@ -421,7 +421,7 @@ def monte_carlo(family, controllers, n=500, spread=0.2, seed=0, band_hz=(30.0, 2
     wlo, whi = (float(x) for x in wide_hz)
     if not 0 < wlo < whi:
         raise ValueError(f"wide_hz must satisfy 0 < lo < hi, got {wide_hz}")
-    for nm, k in (("n_band", n_band), ("n_wide", n_wide)):
+    for nm, k in (("n_band (notebook 05's mc_n_band)", n_band), ("n_wide (notebook 05's mc_n_wide)", n_wide)):
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
             raise ValueError(f"{nm} must be an integer >= 2, got {k!r}")
     check_workers(workers)
