@@ -86,8 +86,7 @@ def n_subsets(mf, modes, n_states):
 def _orders(mf, cand, total):
     """The state counts of the non-empty subsets of ``cand``, below ``total``, ascending."""
     a, b = _sizes(mf, cand)
-    return sorted({i + 2 * j for i in range(a + 1) for j in range(b + 1)} - {0}
-                  & set(range(1, total)))
+    return sorted({i + 2 * j for i in range(a + 1) for j in range(b + 1)} & set(range(1, total)))
 
 
 def feasible_order(mf, w, n_states, n_candidates=10):
@@ -113,7 +112,8 @@ def feasible_order(mf, w, n_states, n_candidates=10):
         raise ValueError(f"n_states and n_candidates must be >= 1, got {n_states}, {n_candidates}")
     if mf.n_modes < 2:
         raise ValueError("the model has a single mode: there is nothing to truncate")
-    total = sum(mf.states(r).stop - mf.states(r).start for r in range(mf.n_modes))
+    ones, twos = _sizes(mf, range(mf.n_modes))
+    total = ones + 2 * twos
     peaks = np.abs(mf.frf(np.asarray(w, float), per_mode=True)).max(axis=1)
     ranking = np.argsort(-peaks)
     n_cand = min(n_candidates, mf.n_modes)
@@ -187,7 +187,7 @@ def select_dominant_modes(mf, w, n_states=8, criterion="eq14", n_candidates=10):
         raise ValueError(f"{count} subsets of the {len(cand)} leading modes have {n_states} states, more than "
                          f"the {SUBSET_BUDGET} searched: use fewer candidates (feasible_order chooses how many)")
     best, best_err = None, np.inf
-    for k in range(1, n_states + 1):
+    for k in range((n_states + 1) // 2, n_states + 1):     # k modes have k to 2 k states
         for sub in combinations(cand, k):
             if size[list(sub)].sum() != n_states:
                 continue

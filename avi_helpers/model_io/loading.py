@@ -309,8 +309,8 @@ def model_plants(model, outputs=("force", "accel")):
         mag = np.abs(lam)
         # a pole counts as damped if its damping ratio -Re/|lambda| exceeds 1e-9 (round-off
         # scatters undamped poles to either side of the axis); poles at 0 never do
-        bad = lam.real >= -_DAMPED_RTOL * np.maximum(mag, 1e-12 * max(mag.max(), 1.0))
-        growing = lam.real > _DAMPED_RTOL * np.maximum(mag, 1e-12 * max(mag.max(), 1.0))
+        tol = _DAMPED_RTOL * np.maximum(mag, 1e-12 * max(mag.max(), 1.0))
+        bad, growing = lam.real >= -tol, lam.real > tol
         if np.any(growing) and model.damping == "C":
             raise ModelFileError(model.source, f"the {out} plant has {int(growing.sum())} "
                                                "unstable pole(s) (largest real part "
