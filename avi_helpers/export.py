@@ -407,16 +407,17 @@ def _fmt(x):
 
 
 def _impl_text(meta):
+    """The implementation check of a controller file as one table cell (pipes escaped)."""
     im = meta.get("implementation") or {}
     if not im:
         return "–"
     low = im.get("lowest_rate_hz")
+    ok = lambda b: "stable" if b is True else "**unstable**"
     return (
         ("yes" if im["implementable"] else "**no**")
-        + f" (delay: {'stable' if im['stable_causal'] is True else 'unstable'}, |z| {im['pole_radius_causal']:.4f}; "
-        f"{im['n_lags']} lags at {im['lag_hz'] / 1e3:g} kHz: "
-        f"{'stable' if im['stable_causal_with_lags'] is True else 'unstable'}; "
-        f"lowest rate {('%g kHz' % (low / 1e3)) if low else 'none of those scanned'})"
+        + f": delay {ok(im['stable_causal'])} (\\|z\\| {im['pole_radius_causal']:.6f}); "
+        f"{im['n_lags']} lags at {im['lag_hz'] / 1e3:g} kHz {ok(im['stable_causal_with_lags'])}; "
+        f"lowest rate {('%g kHz' % (low / 1e3)) if low else 'none of those scanned'}"
     )
 
 

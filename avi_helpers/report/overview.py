@@ -28,6 +28,8 @@ __all__ = [
     "key_figure",
     "figure_rows",
     "figure_table_html",
+    "figure_links_prefix",
+    "page_dir",
     "verdict_counts_markdown",
     "headline_markdown",
     "sections_markdown",
@@ -169,45 +171,93 @@ def figure_rows(run):
     return rows
 
 
-def _thumbnail(path, width_px=260):
-    """A small PNG of the figure at ``path`` as a data URI (the overview stands alone: it
-    shows in JupyterLab and in ``results/html/index.html`` alike)."""
+#: Width (px) at which a thumbnail shows; it is drawn at twice that for sharp high-DPI screens.
+THUMB_PX = 440
+
+
+def _thumbnail(path, width_px=THUMB_PX):
+    """A reduced PNG of the figure at ``path`` as a data URI (the overview stands alone: it
+    shows in JupyterLab and in ``results/html/index.html`` alike), resampled with
+    antialiasing at twice ``width_px`` so that its labels stay legible at that width."""
     import matplotlib.image as mpimg
     import matplotlib.pyplot as plt
 
     img = mpimg.imread(path)
     h, w = img.shape[:2]
-    fig = plt.figure(figsize=(width_px / 100, width_px * h / w / 100), dpi=100)
-    fig.figimage(img[:: max(1, w // width_px), :: max(1, w // width_px)], resize=True)
+    px = min(w, 2 * width_px)
+    fig = plt.figure(figsize=(px / 100, px * h / w / 100), dpi=100)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.imshow(img, interpolation="antialiased", interpolation_stage="rgba")
+    ax.set_axis_off()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def figure_table_html(run, link_prefix="../figures/", thumbnails=True):
-    """An HTML table: the paper's caption beside the thumbnails of our figures, each linking to
-    the full figure (``link_prefix`` + file name, relative to the page that shows it)."""
+def _figure_link(run, name, prefix, thumbnails):
+    link = html.escape(prefix + name)
+    img = (
+        f'<img src="{_thumbnail(run.root / "figures" / name)}" width="{THUMB_PX}" alt="{name}">'
+        if thumbnails
+        else ""
+    )
+    return f'<a href="{link}">{img}<br><code>{html.escape(name)}</code></a>'
+
+
+def figure_links_prefix(run, page_dir):
+    """The relative path from a page in ``page_dir`` to the run's figures (with a trailing
+    slash), so that a link opens the figure from the notebook in JupyterLab and from the HTML
+    page alike."""
+    import os
+
+    rel = os.path.relpath(run.root / "figures", Path(page_dir).resolve())
+    return Path(rel).as_posix().rstrip("/") + "/"
+
+
+def page_dir(run):
+    """Where the overview notebook is read: its own folder in a frontend a person works in
+    (JupyterLab), else the run's executed copies (``notebooks/`` of the output folder, whose
+    HTML pages in ``html/`` lie at the same depth), so that relative links open the figures
+    in both."""
+    from avi_helpers.progress import frontend_is_interactive
+
+    return Path.cwd() if frontend_is_interactive() else run.root / "notebooks"
+
+
+def figure_table_html(run, page_dir=".", thumbnails=True, per_row=2):
+    """Every figure of the run, each linking to the full figure (relative to a page in
+    ``page_dir``): a table of the paper's figures, each caption (the paper's) beside ours of
+    the same content, then a gallery of our figures that have no counterpart in the paper,
+    ``per_row`` to a row."""
+    prefix = figure_links_prefix(run, page_dir)
     out = [
         "<table><tr><th>paper</th><th>caption (the paper's)</th><th>notebook</th><th>ours</th></tr>"
     ]
+    extra = []
     for num, cap, nb, files in figure_rows(run):
-        cells = []
-        for n in files:
-            link = html.escape(link_prefix + n)
-            img = (
-                f'<img src="{_thumbnail(run.root / "figures" / n)}" width="260" alt="{n}">'
-                if thumbnails
-                else ""
-            )
-            cells.append(f'<a href="{link}">{img}<br><code>{html.escape(n)}</code></a>')
+        if num is None:
+            extra += files
+            continue
+        cells = [_figure_link(run, n, prefix, thumbnails) for n in files]
         ours = "<br>".join(cells) if cells else "<i>not drawn by this project</i>"
-        label = f"Fig. {num}" if num is not None else "ours only"
         out.append(
-            f"<tr><td>{label}</td><td>{html.escape(cap)}</td><td>{html.escape(nb)}</td>"
+            f"<tr><td>Fig. {num}</td><td>{html.escape(cap)}</td><td>{html.escape(nb)}</td>"
             f"<td>{ours}</td></tr>"
         )
     out.append("</table>")
+    if extra:
+        out.append(
+            f"<p>{len(extra)} figures of ours with no counterpart in the paper (names "
+            "<code>fig_sNN_*</code>):</p><table>"
+        )
+        for i in range(0, len(extra), per_row):
+            cells = [
+                f"<td>{_figure_link(run, n, prefix, thumbnails)}</td>"
+                for n in extra[i : i + per_row]
+            ]
+            out.append("<tr>" + "".join(cells) + "</tr>")
+        out.append("</table>")
     return "\n".join(out)
 
 
@@ -292,7 +342,8 @@ def overview_html(run, path):
         f"<h2>The notebooks</h2><ul>{links}</ul>"
         f"<h2>Verdicts on the paper</h2>{md(verdict_counts_markdown(run))}"
         f"<h2>Headline: paper against reproduction</h2>{md(headline_markdown(run))}"
-        f"<h2>Every figure of the paper beside ours</h2>{figure_table_html(run)}"
+        "<h2>Every figure of the paper beside ours</h2>"
+        f"{figure_table_html(run, page_dir=Path(path).parent)}"
         f"<h2>What to try</h2>{md(what_to_try_markdown())}"
     )
     style = (

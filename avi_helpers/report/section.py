@@ -3,7 +3,7 @@ data later steps need (the notebooks' report helpers return one per step)."""
 
 import textwrap
 
-__all__ = ["Section", "markdown_table"]
+__all__ = ["Section", "markdown_table", "condensed_table"]
 
 
 class Section:
@@ -28,6 +28,10 @@ class Section:
     def table(self, header, rows):
         """Append a Markdown table with the column titles ``header`` and the row cells ``rows``."""
         self.items.append(("markdown", markdown_table(header, rows)))
+
+    def markdown(self, text):
+        """Append Markdown as it is (a table made elsewhere, a sentence with formatting)."""
+        self.items.append(("markdown", str(text)))
 
     def __getitem__(self, name):
         return self.data[name]
@@ -58,3 +62,12 @@ def markdown_table(header, rows):
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def condensed_table(shown, full, summary):
+    """Markdown for a long table: the rows a reader needs (``shown``, a Markdown table), and
+    the whole table ``full`` folded below it under ``summary`` (an HTML ``details`` element,
+    which JupyterLab and the HTML pages open on a click)."""
+    return (
+        f"{shown}\n\n<details><summary>{summary}; the whole table</summary>\n\n{full}\n\n</details>"
+    )

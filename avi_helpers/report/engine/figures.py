@@ -108,7 +108,11 @@ def table1_fit(paper, ev, ev0, sub, groups):
     fl = np.array([2, 2e4])
     ax1.loglog(fl, fl, "k-", lw=0.8)
     ax1.fill_between(fl, 0.95 * fl, 1.05 * fl, color="0.85", label="±5 %")
-    zl = np.geomspace(0.8, 120, 60)
+    has_z = ~np.isnan(tz)
+    zs = np.concatenate([tz[has_z], (tz + ev0.dzeta_pts)[has_z], (tz + ev.dzeta_pts)[has_z]])
+    zs = zs[np.isfinite(zs) & (zs > 0)]  # every damping drawn (x and y), so that none is cut off
+    z_lo, z_hi = (zs.min() / 1.25, zs.max() * 1.25) if zs.size else (0.8, 120.0)
+    zl = np.geomspace(z_lo, z_hi, 60)
     ax2.plot(zl, zl, "k-", lw=0.8)
     ax2.fill_between(zl, np.maximum(zl - 1, 0.5), zl + 1, color="0.85", label="±1 point")
     for g, c in zip(groups, GROUP_COLORS):
@@ -117,18 +121,24 @@ def table1_fit(paper, ev, ev0, sub, groups):
         ax1.plot(tf[s_], tf[s_] * (1 + ev.rel_err[s_]), "o", color=c, ms=5, label=g)
         s_ = [i for i in s_ if not np.isnan(tz[i])]
         ax2.plot(tz[s_], tz[s_] + ev0.dzeta_pts[s_], "x", color=c, ms=5, alpha=0.6)
-        ax2.plot(tz[s_], tz[s_] + ev.dzeta_pts[s_], "o", color=c, ms=5, label=g)
+        ax2.plot(tz[s_], tz[s_] + ev.dzeta_pts[s_], "o", color=c, ms=5, label=g if s_ else None)
     ax1.set_xlabel("Table 1 natural frequency (Hz)")
     ax1.set_ylabel("ours (Hz)")
     ax1.set_title("Frequency per mode (x: nominal start, o: fitted)")
     ax1.legend(loc="upper left", title="Table 1 group")  # above the diagonal: empty
     ax2.set_xscale("log")
     ax2.set_yscale("log")
-    ax2.set_xlim(0.8, 120)
-    ax2.set_ylim(0.8, 120)
+    ax2.set_xlim(z_lo, z_hi)
+    ax2.set_ylim(z_lo, z_hi)
     ax2.set_xlabel("Table 1 damping (%)")
     ax2.set_ylabel("ours (%)")
-    ax2.set_title("Damping per mode (x: nominal start, o: fitted)")
+    n_off = int(np.sum(has_z)) * 2 - int(
+        np.sum((tz + ev0.dzeta_pts)[has_z] > 0) + np.sum((tz + ev.dzeta_pts)[has_z] > 0)
+    )  # a damping of ours at or below zero has no place on a log axis: said in the title
+    ax2.set_title(
+        "Damping per mode (x: nominal start, o: fitted)"
+        + (f"; {n_off} at or below 0 % not drawn" if n_off else "")
+    )
     ax2.legend(loc="upper left", title="Table 1 group")
     return fig
 
