@@ -25,9 +25,30 @@ class Section:
         )
         self.items.append(("text", wrapped))
 
-    def table(self, header, rows):
-        """Append a Markdown table with the column titles ``header`` and the row cells ``rows``."""
-        self.items.append(("markdown", markdown_table(header, rows)))
+    def table(self, header, rows, keep=None, summary=None):
+        """Append a Markdown table with the column titles ``header`` and the row cells ``rows``.
+
+        ``keep`` (row indices) shows only those rows, in table order, with the whole table
+        folded below them under ``summary`` (what the rows shown are); all rows when ``keep``
+        covers them."""
+        rows = list(rows)
+        keep = sorted(set(keep)) if keep is not None else None
+        if keep is None or len(keep) >= len(rows):
+            self.items.append(("markdown", markdown_table(header, rows)))
+            return
+        if not summary:
+            raise ValueError("a table shown in part needs a summary of the rows it shows")
+        shown = markdown_table(header, [rows[i] for i in keep])
+        self.items.append(
+            (
+                "markdown",
+                condensed_table(
+                    shown,
+                    markdown_table(header, rows),
+                    f"{len(keep)} of {len(rows)} rows: {summary}",
+                ),
+            )
+        )
 
     def markdown(self, text):
         """Append Markdown as it is (a table made elsewhere, a sentence with formatting)."""

@@ -189,6 +189,16 @@ def mode_list(mf, system, f_max, max_rows=60):
     return sec
 
 
+#: Table 1 rows the paper discusses: eq. (37)'s modes and Table 1's 3-7, Fig. 9's 10-12.
+DISCUSSED_MODES = (3, 4, 5, 6, 7, 10, 11, 12, 41)
+
+
+def _rows_to_show(paper, ev, n_worst=3):
+    keep = {i for i, p in enumerate(paper) if p["id"] in DISCUSSED_MODES}
+    worst = np.argsort(-np.abs(np.nan_to_num(ev.rel_err)))[:n_worst]
+    return sorted(keep | {int(i) for i in worst})
+
+
 def table1_comparison(flex, mf, params, vb, n_flex=24):
     """Table 1 beside our modes, paired by group and frequency rank as the fit pairs them.
 
@@ -248,6 +258,9 @@ def table1_comparison(flex, mf, params, vb, n_flex=24):
             "log10 ratio",
         ],
         rows,
+        keep=_rows_to_show(paper, ev),
+        summary="the modes the paper discusses (eq. (37)'s dominant set, Table 1's 3-7 and Fig. 9's "
+        "10-12) and the three largest frequency errors",
     )
     sec.text(
         f"factors: Table 1's column read as |phi^T q| of mass-normalised modes; ours is sqrt(a_r / s) with "

@@ -34,7 +34,15 @@ __all__ = [
     "pole_zero_study",
     "sec34_text_readings",
     "TRUNCATION_KEYS",
+    "FIG9_SENTENCE",
 ]
+
+#: What Fig. 9's numbers say, filled in from the values (:meth:`ValueBook.say`).
+FIG9_SENTENCE = (
+    "Our partners of the paper's modes 10-12, subframe rigid-body modes of nearly the same "
+    "frequency, differ by a factor {fig9_peak_ratio:.0f} in their largest contribution; "
+    "Table 1's own rows give {fig9_table1_peak_ratio:.0f}."
+)
 
 #: The values of the truncation steps (:func:`dominant_set`, :func:`truncation_condition_bands`,
 #: :func:`~avi_helpers.report.engine.truncation_errors.sec34_numbers`) on any model; recorded
@@ -426,6 +434,8 @@ def pole_zero_study(
                 "acceleration: distance / decay rate",
             ],
             rows,
+            keep=np.r_[np.argsort(bF)[:6], np.argsort(bA)[:6]].tolist(),
+            summary="the six poles nearest a cancelling zero in each output",
         )
     else:
         sec.text(f"no complex pole with Im/2π in {f_lo:g}-{f_hi:g} Hz")

@@ -15,9 +15,10 @@ import numpy as np
 
 from avi_helpers.cache import cached
 from avi_helpers.frequency import db, freq_grid
-from avi_helpers.report.engine.comparison import Section
+from avi_helpers.report.engine.comparison import Section, record_missing
 from avi_helpers.subjects.engine import build_engine_model
 from avi_helpers.subjects.engine.analysis import flex_rigid_sweep, frf, max_rel_diff
+from avi_helpers.subjects.model_io import load_model, reduction_error
 
 __all__ = [
     "force_tends_to_one",
@@ -25,7 +26,17 @@ __all__ = [
     "flex_vs_rigid",
     "flex_rigid_sweep_table",
     "fe_convergence",
+    "FIG4_SENTENCE",
+    "file_reduction_check",
 ]
+
+#: What Fig. 4's numbers say, filled in from the values (:meth:`ValueBook.say`).
+FIG4_SENTENCE = (
+    "On our model the flexibility changes the force output by at most "
+    "{flex_rel_diff_force_max:.3f} of its size over the band, and the acceleration output "
+    "by {flex_rel_diff_accel_max:.2f}: {flex_rel_diff_ratio:.0f} times more (a 'clear' "
+    "difference is read as a factor of at least {much_smaller:g})."
+)
 
 
 def force_tends_to_one(f, H1, vb, much_smaller, engine=True):
@@ -263,3 +274,50 @@ def _convergence_numbers(params, flex, n_flex, band, n_freq):
     out = {k: float(v) for k, v in out.items()}
     out.update(ref_n_dof=int(ref.n_dof), ref_n_states=int(ref.n_states))
     return out
+
+
+def file_reduction_check(subj, band, vb):
+    """The convergence check of a model file: a modally reduced file against the same file
+    with twice the modes (or all of them) over ``band``; a file analysed as it is has no
+    truncation to check, and its values are recorded as missing with the reason."""
+    sec = Section()
+    lm = subj.loaded
+    if not lm.reduced:
+        sec.text(
+            f"Skipped on {subj.tag}: the FE convergence check needs the engine's beam model; the "
+            "file's model is analysed as it is (not reduced), so there is no truncation to check."
+        )
+        record_missing(
+            vb,
+            ("conv_force_max_rel_err", "conv_accel_max_rel_err"),
+            source="convergence check",
+            note="model not reduced",
+        )
+        return sec
+    sec.text(
+        f"Skipped on {subj.tag}: the FE convergence check rebuilds the engine's subframe from its "
+        "beam model; the modal reduction of the file is checked instead."
+    )
+    ref = load_model(
+        lm.source, n_modes=2 * lm.n_modes if 2 * lm.n_modes < lm.n_dof_original else None
+    )
+    ce = reduction_error(lm, ref, freq_grid(band[0], band[1], 3000))
+    sec.text(
+        f"{lm.n_modes} modes against {ref.n_modes} ({ref.system.n} DOFs) over "
+        f"{band[0]:.0f}-{band[1]:.0f} Hz: force {ce['force']['max_rel']:.4f} (at "
+        f"{ce['force']['f_at_max_hz']:.0f} Hz), accel {ce['accel']['max_rel']:.3f} (at "
+        f"{ce['accel']['f_at_max_hz']:.0f} Hz), median accel {ce['accel']['median_rel']:.4f}"
+    )
+    vb.add(
+        "conv_force_max_rel_err",
+        ce["force"]["max_rel"],
+        source="convergence check",
+        note=f"{lm.n_modes} vs {ref.n_modes} modes, {band[0]:.0f}-{band[1]:.0f} Hz",
+    )
+    vb.add(
+        "conv_accel_max_rel_err",
+        ce["accel"]["max_rel"],
+        source="convergence check",
+        note=f"at {ce['accel']['f_at_max_hz']:.0f} Hz; {lm.n_modes} vs {ref.n_modes} modes",
+    )
+    return sec
