@@ -19,7 +19,11 @@ from avi_helpers.report.section import Section
 from avi_helpers.report.two_dof import hsv_fast, is_configuration, two_dof_reductions
 from avi_helpers.subjects.examples import EQ27_READING
 
+#: "Similar" errors (Sec. 3.3, "in general, similar") read as within this factor of each other.
+SIMILAR_FACTOR = 1.5
+
 __all__ = [
+    "SIMILAR_FACTOR",
     "this_system",
     "hsv_owners",
     "figs_5_6",
@@ -343,11 +347,11 @@ def similar_in_general(values, n_systems, seed):
     (:func:`~avi_helpers.report.modal_vs_balanced.truncation_survey`), each reduced by modal
     and by balanced truncation; the verdict holds in the family sampled. Data: ``survey``."""
     survey = truncation_survey(n_systems, n_modes=6, n_keep=2, seed=seed)
-    share = survey.within(1.5)
+    share = survey.within(SIMILAR_FACTOR)
     sec = Section(survey=survey)
     sec.text(
         f"{survey.scope}: balanced / modal error median {np.median(survey.ratio):.3f}, "
-        f"range {survey.ratio.min():.2f}-{survey.ratio.max():.2f}; within a factor 1.5: "
+        f"range {survey.ratio.min():.2f}-{survey.ratio.max():.2f}; within a factor {SIMILAR_FACTOR:g}: "
         f"{share:.0%}, within 1.25: {survey.within(1.25):.0%}; balanced more than "
         f"twice worse: {np.mean(survey.ratio > 2):.0%}"
     )
@@ -363,7 +367,7 @@ def similar_in_general(values, n_systems, seed):
         share,
         unit="-",
         source="Sec. 3.3",
-        note="share with the two errors within a factor 1.5",
+        note=f"share with the two errors within a factor {SIMILAR_FACTOR:g}",
     )
     tv.similar_in_general(values, survey)
     return sec

@@ -31,6 +31,7 @@ from avi_helpers.subjects.engine import load_table1
 from avi_helpers.subjects.examples import EQ27_READING, two_dof_ss
 
 __all__ = [
+    "EPS_RANGE",
     "sdof_gramians",
     "sdof_pair_figure",
     "eq20_form",
@@ -40,11 +41,15 @@ __all__ = [
 ]
 
 
+#: The damping ratios over which eqs. (22)-(24) are checked by default (40 log-spaced values).
+EPS_RANGE = (1e-3, 0.9)
+
+
 def sdof_gramians(values, eps_grid=None, f0_hz=50.0, b=1.3, c=0.7):
     """Eqs. (22)-(24) against Lyapunov solutions of the modal form (20) over ``eps_grid``
     (default 40 values, 0.001-0.9), and the ratio of the mode's two HSVs; the verdicts. Data:
     ``eps``, ``pair_ratio``, ``gram_err``."""
-    eps_grid = np.geomspace(1e-3, 0.9, 40) if eps_grid is None else np.asarray(eps_grid, float)
+    eps_grid = np.geomspace(*EPS_RANGE, 40) if eps_grid is None else np.asarray(eps_grid, float)
     w0 = 2 * np.pi * f0_hz
     rel_errs, pair_ratio = [], []
     for eps in eps_grid:
@@ -75,7 +80,8 @@ def sdof_gramians(values, eps_grid=None, f0_hz=50.0, b=1.3, c=0.7):
         "The Gramians and HSVs of the modal form (20) are eqs. (22)-(24).",
         "Sec. 3.3, eqs. (22)-(24)",
         "confirmed",
-        f"closed forms against Lyapunov solutions for eps = 0.001-0.9 (40 values): largest "
+        f"closed forms against Lyapunov solutions for eps = {eps_grid[0]:g}-{eps_grid[-1]:g} "
+        f"({eps_grid.size} values): largest "
         f"relative difference {gram_err:.1e}.",
         basis="general",
     )
