@@ -225,17 +225,23 @@ def robust_monte_carlo(
     n_freq=800,
     workers=None,
     use_cache=True,
+    n_band=200,
 ):
     """Every controller of ``controllers`` (``{name: F}``) on ``n`` plants of ``family``.
 
     The grid is ``n_freq`` log-spaced points over ``f_min_hz``-``f_max_hz`` plus the band of (40)
-    resolved by at least 200 points; ``spec`` gives the band, the limit of ``|S F|`` and the
-    out-of-band edges (``outband_hz``).
+    resolved by at least ``n_band`` points; ``spec`` gives the band, the limit of ``|S F|`` and
+    the out-of-band edges (``outband_hz``).
     """
+    for name, k in (("n_freq", n_freq), ("n_band", n_band)):
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
+            raise ValueError(f"{name} must be an integer of at least 2, got {k!r}")
     names = list(controllers)
     lo, hi = spec["band_hz"]
     f = np.unique(
-        np.concatenate([np.geomspace(f_min_hz, f_max_hz, int(n_freq)), np.geomspace(lo, hi, 200)])
+        np.concatenate(
+            [np.geomspace(f_min_hz, f_max_hz, int(n_freq)), np.geomspace(lo, hi, int(n_band))]
+        )
     )
     masks = dict(
         band=(f >= lo) & (f <= hi),

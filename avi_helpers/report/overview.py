@@ -185,7 +185,7 @@ def _thumbnail(path, width_px=THUMB_PX):
     img = mpimg.imread(path)
     h, w = img.shape[:2]
     px = min(w, 2 * width_px)
-    fig = plt.figure(figsize=(px / 100, px * h / w / 100), dpi=100)
+    fig = plt.figure(figsize=(px / 100, px * h / w / 100), dpi=100, layout="none")
     ax = fig.add_axes((0, 0, 1, 1))
     ax.imshow(img, interpolation="antialiased", interpolation_stage="rgba")
     ax.set_axis_off()

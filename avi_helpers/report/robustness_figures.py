@@ -194,20 +194,23 @@ def run_up_figure(t, y_ol, y_cl, spectra, f_hz, S0, band):
         ``f`` (Hz), ``open``, ``closed``, ``actuator``, ``disturbance`` amplitude spectra.
     """
     fig, axs = plt.subplots(4, 1, figsize=(7.0, 13.0))
+    t_end, t_label = _time_shown(t, [y_ol[:, 0], y_cl[:, 0], y_cl[:, 2]])
     ax = axs[0]
     ax.plot(t, y_ol[:, 0], lw=0.5, color="k", label="no control")
     ax.plot(t, y_cl[:, 0], lw=0.5, color="tab:blue", label="with control")
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(t_label)
     ax.set_ylabel("force (N)")
     ax.set_title("Run-up: total force transmitted to the subframe")
     ax.legend(loc="upper left")
     ax = axs[1]
     ax.plot(t, y_cl[:, 2], lw=0.5, color="tab:red", label="actuator force u")
     ax.plot(t, y_ol[:, 0], lw=0.5, color="k", alpha=0.4, label="transmitted force, no control")
-    ax.set_xlabel("time (s)")
+    ax.set_xlabel(t_label)
     ax.set_ylabel("force (N)")
     ax.set_title("Actuator force")
     ax.legend(loc="upper left")
+    for ax in axs[:2]:
+        ax.set_xlim(t[0], t_end)
     fr = spectra["f"]
     sel = fr > 0
     Yo, Yc = spectra["open"], spectra["closed"]
@@ -229,3 +232,26 @@ def run_up_figure(t, y_ol, y_cl, spectra, f_hz, S0, band):
     ax.set_ylim(-45, 15)
     ax.legend(loc="lower left")
     return fig
+
+
+#: A signal below this fraction of the largest peak is not visible on a time panel.
+QUIET = 1e-3
+
+
+def _time_shown(t, signals):
+    """Where the time panels end: a little after the last sample at which any of ``signals``
+    exceeds :data:`QUIET` of their largest peak (the record's rest after the run-up, which the
+    spectra need for the responses to die out, is otherwise a flat line); and the axis label,
+    which says how much of the record is left out."""
+    t = np.asarray(t)
+    mag = np.max([np.abs(s) for s in signals], axis=0)
+    loud = np.flatnonzero(mag > QUIET * mag.max()) if mag.max() > 0 else np.array([], int)
+    if loud.size == 0:
+        return t[-1], "time (s)"
+    t_end = min(t[-1], t[0] + 1.05 * (t[loud[-1]] - t[0]))
+    if t[-1] - t_end < 0.05 * (t[-1] - t[0]):
+        return t[-1], "time (s)"
+    return t_end, (
+        f"time (s); the last {t[-1] - t_end:.3g} s of the record, below {100 * QUIET:g} % of the "
+        "peak, not shown"
+    )
