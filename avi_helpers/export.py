@@ -422,36 +422,50 @@ def _impl_text(meta):
 
 
 def summary_table(exported):
-    """A markdown table of the verification numbers of ``{label: ExportedController}``: the
-    discrete controller's worst error against the continuous one over the band (dB and
-    degrees), the SOS check, the slowest closed-loop pole, the worst in-band ``|S|`` of the
-    discrete and of the continuous loop, and the loop with the rounded sections."""
+    """Two markdown tables of the verification numbers of ``{label: ExportedController}``:
+    the discrete controllers (the worst error against the continuous one over the band in dB
+    and degrees, the SOS check, the loop with the sections rounded to fixed point) and their
+    loops on the plant (the slowest closed-loop pole, the worst in-band ``|S|`` of the
+    discrete and of the continuous loop, the implementation check)."""
     if not exported:
         return "No controller was written."
     bits = None
-    rows = []
+    discrete, loops = [], []
     for label, e in exported.items():
         r = e.meta["verification"]
         fx = r["fixed_point"]
         bits = bits or fx["frac_bits"]
-        rows.append(
+        discrete.append(
             f"| `{label}` | {e.F.nstates} | {r['band_max_db_error']:.3f} / "
             f"{r['band_max_phase_error_deg']:.2f} | {r['sos_error']:.1e} | "
-            f"{r['pole_radius_max']:.6f} ({_fmt(r['decay_rate_per_s'])}) | "
-            f"{r['s_band_max_db_discrete']:.2f} / {r['s_band_max_db_continuous']:.2f} | "
             + " / ".join("stable" if ok else "**unstable**" for ok in fx["loop_stable"])
-            + f" | {_impl_text(e.meta)} |"
+            + " |"
+        )
+        loops.append(
+            f"| `{label}` | {r['pole_radius_max']:.6f} ({_fmt(r['decay_rate_per_s'])}) | "
+            f"{r['s_band_max_db_discrete']:.2f} / {r['s_band_max_db_continuous']:.2f} | "
+            f"{_impl_text(e.meta)} |"
         )
     lo, hi = next(iter(exported.values())).meta["verification"]["band_hz"]
-    head = (
+    head_discrete = (
         f"| file | states | \\|F_d/F\\| error over {lo:g}–{hi:g} Hz: dB / ° | "
-        "SOS against state space | largest closed-loop \\|z\\| (decay, 1/s) | "
-        "worst \\|S\\| in band: discrete / continuous (dB) | "
-        f"loop with the SOS rounded to {' / '.join(str(b) for b in bits or [])} fractional bits | "
-        "implementable (one sample of delay; lags; lowest rate) |\n"
-        "|---|---|---|---|---|---|---|---|\n"
+        "SOS against state space | "
+        f"loop with the SOS rounded to {' / '.join(str(b) for b in bits or [])} fractional bits |\n"
+        "|---|---|---|---|---|\n"
     )
-    return head + "\n".join(rows)
+    head_loops = (
+        "| file | largest closed-loop \\|z\\| (decay, 1/s) | "
+        "worst \\|S\\| in band: discrete / continuous (dB) | "
+        "implementable (one sample of delay; lags; lowest rate) |\n"
+        "|---|---|---|---|\n"
+    )
+    return (
+        head_discrete
+        + "\n".join(discrete)
+        + "\n\n*The sampled loops:*\n\n"
+        + head_loops
+        + "\n".join(loops)
+    )
 
 
 def export_controllers(controllers, G, folder, sample_rate_hz, prewarp_hz, band_hz, **names):

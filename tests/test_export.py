@@ -286,8 +286,12 @@ def test_summary_table(plant, controller, tmp_path):
     e = xp.export_controller(controller, plant, tmp_path, "F", 5000.0, FP, BAND)
     t = xp.summary_table({"F": e})
     lines = t.splitlines()
-    assert len(lines) == 3 and lines[2].startswith("| `F` | 10 |")
-    assert f"{e.meta['verification']['s_band_max_db_discrete']:.2f}" in lines[2]
+    assert (
+        len(lines) == 9 and lines[2].startswith("| `F` | 10 |") and lines[8].startswith("| `F` |")
+    )
+    assert all(ln.count("|") - ln.count("\\|") == 6 for ln in lines[:3])  # 5 columns each
+    assert all(ln.count("|") - ln.count("\\|") == 5 for ln in lines[6:])  # 4 columns each
+    assert f"{e.meta['verification']['s_band_max_db_discrete']:.2f}" in lines[8]
     assert xp.summary_table({}) == "No controller was written."
 
 

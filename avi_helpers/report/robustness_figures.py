@@ -144,8 +144,9 @@ def robust_figure(results, spec):
             ax.step(x, np.arange(1, x.size + 1) / r.n, where="post", ls=LINESTYLES[j % 4], label=nm)
         ax.axvline(
             spec["s_band_db"],
-            color="tab:purple",
-            lw=1,
+            color="0.5",  # grey, as the bounds of (40) in Figs. 12-13: apart from every curve
+            lw=2.5,
+            alpha=0.6,
             label=f"(40): {spec['s_band_db']:g} dB".replace("-", "−"),
         )
         ax.set_xlabel(f"worst |S₀| over {band_label(spec)} (dB)")
