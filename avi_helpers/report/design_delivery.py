@@ -473,7 +473,7 @@ def bode_area(values, subj, design, prac, spec):
     sec.markdown(area_table)
     sec.text(
         f"sum over the grid {sum(areas):+.1f} Hz·Np; |S| at {f[-1]:g} Hz: {db(S_f[-1]):+.1f} dB, "
-        f"its limit 1/|1 + G(inf) F(inf)| = {-20 * np.log10(abs(1 + DgDf)):+.1f} dB"
+        f"its limit 1/|1 + G(inf) F(inf)| = {-20 * np.log10(abs(1 + DgDf)) + 0.0:+.1f} dB"
         + (
             f"; the integral's right-hand side -G(inf) C_F B_F / 4 = {-k_hf / 4:+.1f} Hz·Np"
             if np.isfinite(k_hf)

@@ -101,7 +101,10 @@ def model_summary(subj, params, vb):
         return sec
     flex, rigid = subj.engine_model, subj.rigid_engine_model
     fe = flex.basis.fe
-    sec.text(f"{parameter_status(params)} parameter leaves by status")
+    sec.text(
+        "parameter leaves by status: "
+        + ", ".join(f"{n} {st}" for st, n in parameter_status(params).items())
+    )
     sec.text(
         f"subframe FE: {len(fe.nodes)} nodes, {fe.n_dof} DOFs, {len(fe.elem_nodes)} beam elements, "
         f"mass {fe.mass():.1f} kg"
@@ -318,8 +321,12 @@ def table1_consistency(vb, paper=None, much_smaller=10.0):
         f"rows sorted by Im: {im_sorted}; natural frequency f0 monotone: {f0_mono} (heavily damped modes make it jump)"
     )
     sec.text(
-        f"real poles: {[(p['id'], p['re_hz'], p['damping_pct']) for p in real]} "
-        "- eq. (48): eps = -Re / |lambda| = 1 for a real pole, i.e. 100 %"
+        "real poles: "
+        + "; ".join(
+            f"mode {p['id']} at Re/2π {p['re_hz']:g} Hz, damping printed {p['damping_pct']:g} %"
+            for p in real
+        )
+        + " - eq. (48): eps = -Re / |lambda| = 1 for a real pole, i.e. 100 %"
     )
     vb.verdict(
         "table1_damping_rounding",
@@ -393,15 +400,27 @@ def structure_targets(t1, equilibrium, vb):
     tr_dom = max(tr_khz, key=lambda r: r["participation"]) if tr_khz else None
     sec = Section(f_eng=f_eng, tr_states=S_o["tr_states"], tr_dom=tr_dom)
     sec.text(
-        f"engine RB modes (Hz): {f_eng.round(2)}  paper: {f_eng_paper}  rel. err: {rel.round(3)}"
+        "engine RB modes (Hz): "
+        + ", ".join(f"{x:.2f}" for x in f_eng)
+        + "; paper: "
+        + ", ".join(f"{x:g}" for x in f_eng_paper)
+        + "; relative error: "
+        + ", ".join(f"{x:+.3f}" for x in rel)
     )
-    sec.text(f"subframe RB modes (Hz): {np.round(S_o['sf_rb'], 1)}  paper: {S_p['sf_rb']}")
+    sec.text(
+        "subframe RB modes (Hz): "
+        + ", ".join(f"{x:.1f}" for x in S_o["sf_rb"])
+        + "; paper: "
+        + ", ".join(f"{x:g}" for x in S_p["sf_rb"])
+    )
     sec.text(
         f"subframe flexible modes: {len(S_o['sf_flex'])} in {min(S_o['sf_flex']):.0f}-{max(S_o['sf_flex']):.0f} Hz "
         f"(paper {len(S_p['sf_flex'])} in {min(S_p['sf_flex']):.0f}-{max(S_p['sf_flex']):.0f} Hz)"
     )
     sec.text(
-        f"torque-rod modes (Hz): {[round(float(r['f0_hz']), 1) for r in tr]} states: {S_o['tr_states']}"
+        "torque-rod modes (Hz): "
+        + ", ".join(f"{float(r['f0_hz']):.1f}" for r in tr)
+        + f"; states: {S_o['tr_states']}"
     )
     vb.add(
         "subframe_rb_freqs_hz",

@@ -136,7 +136,7 @@ def dominant_set(mf, w, n_reduced, n_candidates, vb, table=None, tag="engine"):
         )
         sec.text(
             "ranking by individual peak contribution (Table 1 partner): "
-            + str([f"{r + 1} ({t1_of.get(r, '-')}): {peak[r]:.2e}" for r in ranking[:8]])
+            + "; ".join(f"{r + 1} ({t1_of.get(r, '-')}): {peak[r]:.2e}" for r in ranking[:8])
         )
         vb.add(
             "dominant_modes",
@@ -178,7 +178,7 @@ def dominant_set(mf, w, n_reduced, n_candidates, vb, table=None, tag="engine"):
         )
         sec.text(
             "ranking by individual peak contribution: "
-            + str([f"{r + 1} ({mf.f_hz[r]:.1f} Hz)" for r in ranking[:8]])
+            + "; ".join(f"{r + 1} ({mf.f_hz[r]:.1f} Hz)" for r in ranking[:8])
         )
         vb.add(
             "dominant_modes",

@@ -53,7 +53,9 @@ def sec34_numbers(mf, G_force, dom, w, vb, much_smaller, engine=True):
     pGD = np.linalg.eigvals(np.asarray(br["sys"].A))
     sec.text(f"poles of H_S1: {_pole_text(mf.poles[keep])}")
     sec.text(f"poles of G_D:  {_pole_text(pGD[pGD.imag >= 0])}")
-    sec.text(f"largest Hankel singular values of H_1D: {[f'{x:.3e}' for x in br['hsv'][:12]]}")
+    sec.text(
+        "largest Hankel singular values of H_1D: " + ", ".join(f"{x:.3e}" for x in br["hsv"][:12])
+    )
     vb.add("err_bt8_hinf", br["error"], paper=paper_number("sec34_err_bt8_hinf"), source="Sec. 3.4")
     vb.add(
         "err_modal_hinf",
