@@ -50,9 +50,16 @@ def test_thumbnails_keep_the_aspect_and_are_drawn_at_twice_their_width(tmp_path)
 
     import matplotlib.image as mpimg
 
-    run = _run_with_figures(tmp_path, ["fig_s01_x.png"], size=(12, 6))  # 1200 x 600 px
+    from avi_helpers.report.plotting import use_style
+
+    use_style()  # the notebooks' style (tight bounding boxes) must not change the size
+    run = _run_with_figures(tmp_path, ["fig_s01_x.png"], size=(12, 6))  # wider than 880 px
     out = overview.figure_table_html(run, page_dir=tmp_path)
     uri = re.search(r'<img src="data:image/png;base64,([^"]+)" width="(\d+)"', out)
     img = mpimg.imread(io.BytesIO(base64.b64decode(uri.group(1))))
     assert int(uri.group(2)) == overview.THUMB_PX
-    assert img.shape[1] == 2 * overview.THUMB_PX and abs(img.shape[0] - img.shape[1] / 2) <= 1
+    src = mpimg.imread(tmp_path / "figures" / "fig_s01_x.png")  # the figure as saved
+    assert src.shape[1] > 2 * overview.THUMB_PX  # so that the thumbnail is reduced
+    aspect = src.shape[0] / src.shape[1]
+    assert img.shape[1] == 2 * overview.THUMB_PX
+    assert abs(img.shape[0] - aspect * img.shape[1]) <= 1

@@ -190,7 +190,8 @@ def _thumbnail(path, width_px=THUMB_PX):
     ax.imshow(img, interpolation="antialiased", interpolation_stage="rgba")
     ax.set_axis_off()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
+    with plt.rc_context({"savefig.bbox": "standard"}):  # the size asked for, whatever the style
+        fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
