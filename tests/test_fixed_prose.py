@@ -82,7 +82,7 @@ def _leaves(tree):
 
 
 def _scaled(xs):
-    """Each number as printed in prose: itself, in kHz, in percent, in dB of a ratio."""
+    """Each number as printed in prose: itself, in kHz, in percent."""
     out = set()
     for x in xs:
         out |= {x, x / 1e3, 100 * x, round(x, 6)}

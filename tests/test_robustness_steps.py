@@ -42,6 +42,7 @@ def test_delta_of_eq43_takes_its_largest_error_at_dc():
         G_bt=G_bt,
         G_rigid=None,
         dm_name="BST",
+        paper_config=False,
         spec_all={"evaluation": {"f_min_hz": 0.05, "f_max_hz": 5.0}},
         params=DesignParams(n_freq=300),
     )

@@ -26,7 +26,8 @@ def with_without_v(values, design):
     zeros of ``M`` sit in the closed loop, the controller with ``V`` as a separate block, and
     the verdict on eq. (42). Data: ``reports`` (the cancellation reports), ``controllers``,
     ``held`` (the full controllers show the cancellation ``V`` avoids; None when not
-    judged), ``reading`` (Markdown, or None)."""
+    judged), ``reading`` (Markdown, or None), ``F_without_v`` (the full controller with
+    ``V = 1``)."""
     G, V, dsg = design.G, design.V, design.design
     res, order = dsg.result, design.params.controller_order
     wv = design.with_without_v
@@ -38,7 +39,9 @@ def with_without_v(values, design):
         for k, Fc in ctrl.items()
         if Fc is not None and vpoles.size
     }
-    sec = Section(reports=rep, controllers=ctrl, held=None, reading=None)
+    sec = Section(
+        reports=rep, controllers=ctrl, held=None, reading=None, F_without_v=dsg_nov.result.F
+    )
     for note in wv["notes"] if wv else ["V = 1 on this model: no comparison"]:
         sec.text(f"note: {note}")
     sec.markdown(report.cancellation_table(rep, ctrl, vpoles))
@@ -123,8 +126,6 @@ def with_without_v_figure(design, v_step, spec):
     if not design.has_v:
         return None
     G, res = design.G, design.design.result
-    wv = design.with_without_v
-    F_nov = (wv["designs"]["without V"] if wv else design.design).result.F
     w = 2 * np.pi * design.f_hz
     rep, ctrl = v_step["reports"], v_step["controllers"]
     return dfig.with_without_v_figure(
@@ -134,7 +135,7 @@ def with_without_v_figure(design, v_step, spec):
         {k: ctrl[k].nstates for k in rep},
         design.f_hz,
         rob.sensitivities(G, res.F, w)[0],
-        rob.sensitivities(G, F_nov, w)[0],
+        rob.sensitivities(G, v_step["F_without_v"], w)[0],
         spec["band_hz"],
     )
 

@@ -46,7 +46,7 @@ def design_procedure(values, subj, params, spec_all):
     paper's design: its claims are asserted), ``t_design`` (s)."""
     engine = subj.is_engine
     values.add("model", subj.name, source="model_path", note=subj.describe())
-    paper_config = engine and params == wf.DesignParams() and wf.is_paper_spec(spec_all)
+    paper_config = wf.is_paper_design(subj, params, spec_all)
     t0 = time.perf_counter()
     design = wf.paper_design(subj, params, spec_all)
     t_design = time.perf_counter() - t0

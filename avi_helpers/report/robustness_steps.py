@@ -83,7 +83,7 @@ def notebook_04_design(values, subject, spec_all, params, sample_rate_hz):
     # the "true" plant (complete model); the rigid-subframe model (None for a model file)
     G0, G_rigid = subject.plants["force_flex"], subject.plants["force_rigid"]
     # the paper's design: its claims are asserted
-    paper_config = engine and params == wf.DesignParams() and wf.is_paper_spec(spec_all)
+    paper_config = wf.is_paper_design(subject, params, spec_all)
     t0 = time.perf_counter()
     design = wf.paper_design(subject, params, spec_all)  # notebook 04's procedure, same inputs
     t_design = time.perf_counter() - t0
@@ -171,7 +171,7 @@ def delta_of_eq43(values, design, dc_f_min_hz):
     sec = Section(f=f, w=w, delta=delta, delta_bt=delta_bt, f_dc=f_dc)
     paper = (
         f" (paper: about {paper_number('sec42_delta_max_pct'):g} %)"
-        if design.data.get("paper_config")
+        if design["paper_config"]
         else ""
     )  # the paper's number beside ours only in the paper's configuration
     sec.text(

@@ -196,6 +196,12 @@ def is_paper_spec(spec_all):
     return spec_all == load_design_spec(DEFAULT_SPEC_FILE)
 
 
+def is_paper_design(subject, params, spec_all):
+    """Whether a design runs in the paper's configuration, where its claims are asserted: the
+    engine model, the default :class:`DesignParams` and the shipped specification file."""
+    return subject.is_engine and params == DesignParams() and is_paper_spec(spec_all)
+
+
 def spec_40(spec_all):
     """The specifications (40) with the evaluation's out-of-band limits and the tolerance of
     ``|S|`` there (``outband_dev_db``), as the searches use them."""

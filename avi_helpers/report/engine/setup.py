@@ -75,16 +75,13 @@ def load_run(model_path, n_modes, n_flex, refit):
 def paper_configuration(subj, **settings):
     """Whether the run is the paper's configuration (the engine and
     :data:`PAPER_CONFIGURATION`), said in one line. Data: ``paper_config``."""
-    unknown = set(settings) - set(PAPER_CONFIGURATION)
-    if unknown:
-        raise ValueError(f"not settings of the paper's configuration: {sorted(unknown)}")
-    paper_config = (
-        subj.is_engine
-        and all(
-            (tuple(v) if k == "band" else v) == PAPER_CONFIGURATION[k] for k, v in settings.items()
+    if set(settings) != set(PAPER_CONFIGURATION):  # every setting, and only those, compared
+        raise ValueError(
+            f"the settings of the paper's configuration are {sorted(PAPER_CONFIGURATION)}, "
+            f"got {sorted(settings)}"
         )
-        and set(settings) == set(PAPER_CONFIGURATION)
-    )
+    settings["band"] = tuple(settings["band"])
+    paper_config = subj.is_engine and settings == PAPER_CONFIGURATION
     sec = Section(paper_config=paper_config)
     sec.text(
         "the paper's claims are asserted (paper's configuration)"
